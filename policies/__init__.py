@@ -1,0 +1,1 @@
+"""DNN models, the paper's system model, the task-assignment environment and GDM-MADDPG."""

@@ -1,0 +1,224 @@
+"""Mission files: YAML read with a safe loader, validated into typed objects (SI units).
+
+Every error names the file, the field and, where YAML knows it, the line: see `load_mission`.
+The schema is documented field by field in docs/mission-files.md.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from swarmctl.errors import MissionFileError
+from swarmctl.geo import geodetic_to_enu
+
+MAX_TARGETS = 5000
+"""More targets than any planner here can order in seconds: refused rather than hanging."""
+
+GB = 1e9
+"""Task sizes are decimal gigabytes (the paper's 'GB'), 1e9 bytes."""
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+
+
+class Origin(_Strict):
+    lat: Annotated[float, Field(ge=-90, le=90)]
+    lon: Annotated[float, Field(ge=-180, le=180)]
+    alt_m: float = 0.0
+    """Home altitude above the ellipsoid (AMSL as the vehicles report it)."""
+
+
+Formation = Literal["line", "v", "grid"]
+
+
+class Swarm(_Strict):
+    vehicles: Annotated[int, Field(ge=1, le=250)]
+    """N, the number of UAVs; the first (sysid 1) is the leader."""
+    formation: Formation = "v"
+    """Follower placement around the leader while flying the route."""
+    spacing_m: PositiveFloat = 30.0
+    """Distance between neighbouring vehicles in the formation."""
+
+
+PlannerMethod = Literal["randomized-greedy", "greedy", "reference"]
+
+
+class Planner(_Strict):
+    method: PlannerMethod = "randomized-greedy"
+    k: Annotated[int, Field(ge=1, le=1000)] = 5
+    """Number of random unvisited candidates scored at each step (Algorithm 1)."""
+    theta: Annotated[float, Field(ge=0)] = 0.5
+    """Weight of distance in F = theta*D_total + rho*Delta_t (Eq. 25)."""
+    rho: Annotated[float, Field(ge=0)] = 0.5
+    """Weight of the time slack Delta_t in F (Eq. 25)."""
+    processing_rate_gb_per_min: PositiveFloat = 10.0
+    """upsilon_q, the swarm's average processing rate (Table II: 10 GB/min)."""
+    restarts: Annotated[int, Field(ge=1, le=100000)] = 64
+    seed: Annotated[int, Field(ge=0)] = 1
+    refine: bool = True
+    """Apply 2-opt/Or-opt on F after the randomized greedy construction."""
+    time_limit_s: PositiveFloat = 2.0
+    """Wall-clock budget of the reference solver."""
+
+    @property
+    def processing_rate_bytes_per_s(self) -> float:
+        return self.processing_rate_gb_per_min * GB / 60.0
+
+
+class Target(_Strict):
+    id: Annotated[str, Field(min_length=1, max_length=64)]
+    task_gb: Annotated[float, Field(ge=0, le=1e6)]
+    """Data collected at the target, in GB (the paper's L_q)."""
+    east_m: float | None = None
+    north_m: float | None = None
+    lat: Annotated[float, Field(ge=-90, le=90)] | None = None
+    lon: Annotated[float, Field(ge=-180, le=180)] | None = None
+
+    @model_validator(mode="after")
+    def _one_position(self) -> Target:
+        local = self.east_m is not None or self.north_m is not None
+        geo = self.lat is not None or self.lon is not None
+        if local == geo:
+            raise ValueError("give either east_m and north_m, or lat and lon")
+        if local and (self.east_m is None or self.north_m is None):
+            raise ValueError("east_m and north_m go together")
+        if geo and (self.lat is None or self.lon is None):
+            raise ValueError("lat and lon go together")
+        return self
+
+    @property
+    def task_bytes(self) -> float:
+        return self.task_gb * GB
+
+
+class Mission(_Strict):
+    """A validated mission; target positions are resolved to the local east/north frame."""
+
+    name: Annotated[str, Field(min_length=1, max_length=128)]
+    origin: Origin
+    altitude_m: Annotated[float, Field(gt=0, le=10000)]
+    """Flight altitude relative to home."""
+    speed_mps: Annotated[float, Field(gt=0, le=100)]
+    """nu, cruise ground speed."""
+    swarm: Swarm
+    planner: Planner = Planner()
+    targets: Annotated[list[Target], Field(min_length=1, max_length=MAX_TARGETS)]
+
+    @model_validator(mode="after")
+    def _unique_ids(self) -> Mission:
+        seen: set[str] = set()
+        for t in self.targets:
+            if t.id in seen:
+                raise ValueError(f"duplicate target id '{t.id}'")
+            seen.add(t.id)
+        return self
+
+    def target_positions(self) -> list[tuple[float, float]]:
+        """(east_m, north_m) of every target, in file order."""
+        out = []
+        for t in self.targets:
+            if t.east_m is not None and t.north_m is not None:
+                out.append((t.east_m, t.north_m))
+            else:
+                assert t.lat is not None and t.lon is not None
+                e, n, _ = geodetic_to_enu(t.lat, t.lon, self.origin.alt_m, self.origin.lat,
+                                          self.origin.lon, self.origin.alt_m)
+                out.append((e, n))
+        return out
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file, raising MissionFileError (never anything else)."""
+    path = Path(path)
+    name = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MissionFileError(name, f"cannot read file ({exc.strerror or exc})") from None
+    return parse_mission(raw, name)
+
+
+def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
+    """Validate mission YAML given as bytes or text; `name` is used in error messages."""
+    if isinstance(raw, bytes):
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise MissionFileError(name, f"not UTF-8 text (byte {exc.start})") from None
+    else:
+        text = raw
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        line = mark.line + 1 if mark is not None else None
+        raise MissionFileError(name, f"not valid YAML: {problem}", line=line) from None
+    except RecursionError:
+        raise MissionFileError(name, "not valid YAML: nesting too deep") from None
+    if not isinstance(data, dict):
+        kind = "empty" if data is None else type(data).__name__
+        raise MissionFileError(name, f"expected a mapping of fields at the top, got {kind}",
+                               line=1)
+    try:
+        return Mission.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        loc = tuple(err["loc"])
+        field = _dotted(loc) or None
+        raise MissionFileError(name, _message(err), field=field, line=_line_of(node, loc)) from None
+
+
+def _dotted(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _message(err: dict[str, Any]) -> str:
+    msg = str(err["msg"])
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if err["type"] == "extra_forbidden":
+        return "unknown field (check the spelling; see docs/mission-files.md)"
+    if err["type"] == "missing":
+        return "required field is missing"
+    value = err.get("input")
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"must be a finite number, got {value}"
+    return msg
+
+
+def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
+    """1-based line of the deepest YAML node along `loc` (the field, or its parent if missing)."""
+    if node is None:
+        return None
+    line = node.start_mark.line + 1
+    for part in loc:
+        child = None
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                if isinstance(key, yaml.ScalarNode) and key.value == part:
+                    child = value
+                    break
+        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int):
+            if 0 <= part < len(node.value):
+                child = node.value[part]
+        if child is None:
+            break
+        node = child
+        line = node.start_mark.line + 1
+    return line

@@ -1,0 +1,1 @@
+"""Simulated MAVLink vehicles, their onboard compute node and the zenoh bus."""
