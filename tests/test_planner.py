@@ -1,0 +1,133 @@
+"""The planner: F and the first-target rule pinned by hand, and each method's contract."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from swarmctl.planner import Problem, Settings, first_target, fitness, randomized_greedy, solve
+from swarmctl.planner.construct import nearest_neighbour
+from swarmctl.planner.fitness import leg_terms, tour_cost
+from swarmctl.planner.instances import paper_instance
+from swarmctl.planner.refine import _Tour
+
+
+def two_targets(task_a: float = 1.0, task_b: float = 5.0) -> Problem:
+    """A at (300, 400): 500 m from home; B at (300, 0): 300 m; nu = 10 m/s, 0.1 GB/s."""
+    return Problem(("A", "B"), np.array([[300.0, 400.0], [300.0, 0.0]]),
+                   np.array([task_a, task_b]), theta=0.5, rho=0.5, speed_mps=10.0,
+                   rate_gb_per_s=0.1)
+
+
+def paper(w: int, seed: int) -> Problem:
+    inst = paper_instance(w, seed)
+    return Problem(tuple(f"T{i}" for i in range(1, w + 1)), inst.east_north_m, inst.task_gb,
+                   0.5, 0.5, 20.0, 10.0 / 60)
+
+
+def test_fitness_by_hand_with_hover() -> None:
+    # O->A: 500 m, t_next 50, t_q 0: |dt| 50.  A->B: 400 m, 40 s vs t_q(A) 10 s: 30.
+    # B->O: 300 m, 30 s vs t_q(B) 50 s: C8 broken, hover 20 s, |dt| 20.
+    # F = 0.5 * 1200 + 0.5 * (50 + 30 + 20) = 650.
+    p = two_targets()
+    assert fitness(p, [1, 2]) == pytest.approx(650.0)
+    legs = leg_terms(p, [1, 2])
+    assert legs.hover_s.tolist() == pytest.approx([0.0, 0.0, 20.0])
+    assert legs.t_q_s.tolist() == pytest.approx([0.0, 10.0, 50.0])
+    # The other way: O->B 30 s: 30; B->A 40 s vs 50 s: hover 10; A->O 50 s vs 10 s: 40.
+    assert fitness(p, [2, 1]) == pytest.approx(600.0 + 0.5 * 80.0)
+    assert leg_terms(p, [2, 1]).hover_s.tolist() == pytest.approx([0.0, 10.0, 0.0])
+    assert tour_cost(p.arc_costs(), [2, 1]) == pytest.approx(640.0)
+
+
+def test_first_target_is_argmax_task_over_distance() -> None:
+    d = two_targets().distances()
+    assert first_target(d, np.array([1.0, 5.0])) == 2  # 1/500 < 5/300
+    assert first_target(d, np.array([10.0, 5.0])) == 1  # 10/500 = 0.02 > 5/300
+    assert first_target(d, np.array([5.0, 3.0])) == 1  # 0.01 = 0.01: tie, file order
+    on_home = Problem(("X", "Y"), np.array([[100.0, 0.0], [0.0, 0.0]]), np.array([80.0, 0.5]),
+                      0.5, 0.5, 20.0, 1.0)
+    assert first_target(on_home.distances(), on_home.task_gb) == 2
+
+
+def test_nearest_neighbour_follows_the_line() -> None:
+    p = Problem(tuple("abcd"), np.array([[30.0, 0], [-5.0, 0], [10.0, 0], [-50.0, 0]]),
+                np.zeros(4), 0.5, 0.5, 20.0, 1.0)
+    assert nearest_neighbour(p.distances()).tolist() == [2, 3, 1, 4]
+
+
+def test_randomized_greedy_with_k_at_least_w_is_the_f_greedy() -> None:
+    p = paper(12, 3)
+    c = p.arc_costs()
+    first = first_target(p.distances(), p.task_gb)
+    order, cost = randomized_greedy(c, first, k=12, restarts=3, rng=np.random.default_rng(0))
+    expect, left = [first], set(range(1, 13)) - {first}
+    while left:
+        nxt = min(sorted(left), key=lambda q: c[expect[-1], q])
+        expect.append(nxt)
+        left.remove(nxt)
+    assert order.tolist() == expect
+    assert cost == pytest.approx(tour_cost(c, order))
+
+
+def test_two_opt_and_or_opt_deltas_match_recomputed_f() -> None:
+    p = paper(15, 4)
+    c = p.arc_costs()
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        nodes = [0, *rng.permutation(np.arange(1, 16)).tolist(), 0]
+        tour = _Tour(c.tolist(), nodes[:])
+        before = tour_cost(c, nodes[1:-1])
+        if rng.random() < 0.5:
+            i = int(rng.integers(0, 14))
+            j = int(rng.integers(i + 2, 16))
+            delta = tour.two_opt_delta(i, j)
+            tour.two_opt(i, j)
+        else:
+            s = int(rng.integers(1, 14))
+            e = min(15, s + int(rng.integers(0, 3)))
+            g = int(rng.choice([x for x in range(0, 16) if x > e or x < s - 1]))
+            delta = tour.or_opt_delta(s, e, g)
+            tour.or_opt(s, e, g)
+        assert sorted(tour.t[1:-1]) == list(range(1, 16))
+        assert tour.cost == pytest.approx(tour_cost(c, tour.t[1:-1]))
+        assert delta == pytest.approx(tour.cost - before)
+
+
+def brute_force(p: Problem) -> float:
+    c = p.arc_costs()
+    return min(tour_cost(c, perm) for perm in itertools.permutations(range(1, p.size + 1)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_small_instances_reach_the_optimum(seed: int) -> None:
+    p = paper(7, seed)
+    best = brute_force(p)
+    assert fitness(p, solve(p, Settings())) == pytest.approx(best)
+    assert fitness(p, solve(p, Settings(method="reference", time_limit_s=0.2))) == \
+        pytest.approx(best, rel=1e-6)
+
+
+def test_methods_return_permutations_and_are_deterministic() -> None:
+    p = paper(40, 9)
+    for s in (Settings(method="greedy"), Settings(refine=False), Settings(seed=5)):
+        a, b = solve(p, s), solve(p, s)
+        assert sorted(a.tolist()) == list(range(1, 41))
+        assert a.tolist() == b.tolist()
+
+
+def test_refinement_never_raises_f_and_beats_greedy_at_w50() -> None:
+    p = paper(50, 2)
+    alg1 = fitness(p, solve(p, Settings(refine=False)))
+    refined = fitness(p, solve(p, Settings()))
+    greedy = fitness(p, solve(p, Settings(method="greedy")))
+    assert refined <= alg1
+    assert refined < 0.95 * greedy
+
+
+def test_alg1_first_stop_is_the_first_target_rule() -> None:
+    p = paper(30, 6)
+    order = solve(p, Settings(refine=False))
+    assert order[0] == first_target(p.distances(), p.task_gb)
