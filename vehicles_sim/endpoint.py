@@ -1,0 +1,256 @@
+"""One vehicle's MAVLink 2 autopilot endpoint: the I/O edge around `VehicleModel`.
+
+An asyncio datagram protocol on one UDP socket. It sends everything to its fixed
+destinations (the offboard port 14540+i and the ground-station port 14550 by default) and to
+every address that has talked to it, so a client answers from wherever it is. Errors from
+ports nobody listens on (ECONNREFUSED) are ignored: a vehicle flies on with no one watching.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import cast
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicles_sim import telemetry
+from vehicles_sim.clock import SimClock
+from vehicles_sim.commands import CommandArgs, flight_command
+from vehicles_sim.faults import Faults, FaultSpec
+from vehicles_sim.mission import DEFAULT_CAPACITY
+from vehicles_sim.mission_transfer import REQUEST_TIMEOUT_S, MissionServer
+from vehicles_sim.modes import parse_mode
+from vehicles_sim.vehicle import Event, VehicleModel
+
+Address = tuple[str, int]
+
+COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+PEER_TTL_S = 30.0
+"""A client that has been silent this long (wall seconds) gets no more messages."""
+
+ON_DEMAND = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: telemetry.heartbeat,
+    **{msg_id: builder for msg_id, (builder, _) in telemetry.STREAMS.items()},
+}
+"""Messages a client may ask for with MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION too)."""
+
+
+class MavlinkVehicle(asyncio.DatagramProtocol):
+    """The autopilot of vehicle `sysid`: heartbeat, missions, commands, params, telemetry."""
+
+    def __init__(
+        self,
+        sysid: int,
+        model: VehicleModel,
+        clock: SimClock,
+        destinations: list[Address],
+        faults: FaultSpec | None = None,
+        rates_hz: dict[int, float] | None = None,
+        capacity: int = DEFAULT_CAPACITY,
+        request_timeout_s: float = REQUEST_TIMEOUT_S,
+    ):
+        self.sysid = sysid
+        self.model = model
+        self.clock = clock
+        self.destinations = list(destinations)
+        self.peers: dict[Address, float] = {}
+        self.streams = telemetry.StreamSchedule(rates_hz)
+        self.missions = MissionServer(self.send, lambda: self.model.mission,
+                                      self.model.replace_mission, capacity, request_timeout_s)
+        self.address: Address | None = None
+        self._faults = Faults(faults, sysid) if faults else None
+        self._mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
+        self._parser = self._new_parser()
+        self._transport: asyncio.DatagramTransport | None = None
+        self._next_heartbeat = 0.0
+        self._last_gcs: float | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self._transport = cast(asyncio.DatagramTransport, transport)
+        self.address = transport.get_extra_info("sockname")[:2]
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._transport = None
+
+    def error_received(self, exc: Exception) -> None:
+        """ECONNREFUSED from a destination with no listener: expected, nothing to do."""
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        delay = self._faults.inbound() if self._faults else 0.0
+        if delay is None:
+            return
+        if delay > 0:
+            asyncio.get_running_loop().call_later(delay, self._receive, data, addr)
+        else:
+            self._receive(data, addr)
+
+    def send(self, msg: mavlink.MAVLink_message) -> None:
+        """Pack once, send to every destination and live peer (through the fault model)."""
+        if self._transport is None:
+            return
+        data = msg.pack(self._mav)
+        targets = dict.fromkeys(self.destinations)
+        targets.update(dict.fromkeys(self.peers))
+        for addr in targets:
+            delay = self._faults.outbound() if self._faults else 0.0
+            if delay is None:
+                continue
+            if delay > 0:
+                asyncio.get_running_loop().call_later(delay, self._sendto, data, addr)
+            else:
+                self._sendto(data, addr)
+
+    def tick(self, wall: float) -> None:
+        """Fly to now, report what happened, re-request missing items, stream telemetry."""
+        self._advance(wall)
+        self.missions.tick(wall)
+        self._check_gcs(wall)
+        if wall >= self._next_heartbeat:
+            self._next_heartbeat = max(self._next_heartbeat + 1.0, wall)
+            self.send(telemetry.heartbeat(self.model))
+        for msg_id in self.streams.due(wall):
+            self.send(telemetry.STREAMS[msg_id][0](self.model))
+        self._expire_peers(wall)
+
+    def _sendto(self, data: bytes, addr: Address) -> None:
+        if self._transport is not None:
+            self._transport.sendto(data, addr)
+
+    def _new_parser(self) -> mavlink.MAVLink:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        return parser
+
+    def _receive(self, data: bytes, addr: Address) -> None:
+        try:
+            messages = self._parser.parse_buffer(data) or []
+        except mavlink.MAVError:
+            self._parser = self._new_parser()
+            return
+        wall = self.clock.wall()
+        self._advance(wall)
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self.peers[addr] = wall
+            target = getattr(msg, "target_system", 0)
+            if target not in (0, self.sysid):
+                continue
+            self._dispatch(msg, wall)
+        self._flush_events()
+
+    def _dispatch(self, msg: mavlink.MAVLink_message, wall: float) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self._last_gcs = wall
+        elif kind == "COMMAND_LONG":
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                 msg.param7)
+            self._command(msg, CommandArgs(p, msg.param5, msg.param6))
+        elif kind == "COMMAND_INT":
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                 msg.z)
+            self._command(msg, CommandArgs(p, msg.x / 1e7, msg.y / 1e7))
+        elif kind == "SET_MODE":
+            mode = parse_mode(msg.custom_mode)
+            if mode is not None:
+                self.model.set_mode(mode)
+        elif kind == "MISSION_SET_CURRENT":
+            self.model.set_current(msg.seq)
+        elif kind == "PARAM_REQUEST_LIST":
+            for name in self.model.params.names():
+                self._send_param(name)
+        elif kind == "PARAM_REQUEST_READ":
+            names = self.model.params.names()
+            if 0 <= msg.param_index < len(names):
+                self._send_param(names[msg.param_index])
+            elif msg.param_id in names:
+                self._send_param(msg.param_id)
+        elif kind == "PARAM_SET":
+            if msg.param_id in self.model.params.names():
+                self.model.params.set(msg.param_id, msg.param_value)
+                self._send_param(msg.param_id)
+        else:
+            self.missions.handle(msg, wall)
+
+    def _command(self, msg: mavlink.MAVLink_message, args: CommandArgs) -> None:
+        """Every COMMAND_* gets a COMMAND_ACK; an unknown one gets MAV_RESULT_UNSUPPORTED."""
+        follow_up: mavlink.MAVLink_message | None = None
+        result = flight_command(self.model, msg.command, args)
+        if result is None:
+            result, follow_up = self._message_command(msg.command, args)
+        self.send(mavlink.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        if follow_up is not None:
+            self.send(follow_up)
+
+    def _message_command(self, command: int, args: CommandArgs
+                         ) -> tuple[int, mavlink.MAVLink_message | None]:
+        p = args.params
+        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            ok = self.streams.set_interval_us(int(p[0]), p[1])
+            return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED), None
+        if command == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            reply = mavlink.MAVLink_message_interval_message(
+                int(p[0]), self.streams.interval_us(int(p[0])))
+            return mavlink.MAV_RESULT_ACCEPTED, reply
+        if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            reply = self._build(int(p[0]))
+            result = mavlink.MAV_RESULT_ACCEPTED if reply else mavlink.MAV_RESULT_UNSUPPORTED
+            return result, reply
+        if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return mavlink.MAV_RESULT_ACCEPTED, self._build(
+                mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        if command == mavlink.MAV_CMD_GET_HOME_POSITION:
+            return mavlink.MAV_RESULT_ACCEPTED, telemetry.home_position(self.model)
+        return mavlink.MAV_RESULT_UNSUPPORTED, None
+
+    def _build(self, msg_id: int) -> mavlink.MAVLink_message | None:
+        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return telemetry.autopilot_version(self.model, self.sysid)
+        builder = ON_DEMAND.get(msg_id)
+        return builder(self.model) if builder else None
+
+    def _send_param(self, name: str) -> None:
+        params = self.model.params
+        self.send(mavlink.MAVLink_param_value_message(
+            name.encode(), params[name], mavlink.MAV_PARAM_TYPE_REAL32, len(params),
+            params.index(name)))
+
+    def _advance(self, wall: float) -> None:
+        dt = self.clock.sim_at(wall) - self.model.sim_time
+        if dt > 0:
+            self.model.advance(dt)
+        self._flush_events()
+
+    def _flush_events(self) -> None:
+        events, self.model.events = self.model.events, []
+        for event in events:
+            self.send(self._event_message(event))
+
+    def _event_message(self, event: Event) -> mavlink.MAVLink_message:
+        if event.kind == "reached":
+            return mavlink.MAVLink_mission_item_reached_message(int(event.value))  # type: ignore[arg-type]
+        if event.kind == "current":
+            return telemetry.mission_current(self.model, int(event.value))  # type: ignore[arg-type]
+        if event.kind == "mode":
+            return telemetry.heartbeat(self.model)
+        text = str(event.value)
+        severity = (mavlink.MAV_SEVERITY_WARNING if text.startswith("Failsafe")
+                    else mavlink.MAV_SEVERITY_INFO)
+        return mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
+
+    def _check_gcs(self, wall: float) -> None:
+        """Lost ground-station heartbeats (wall seconds, FS_GCS_TIMEOUT) -> RTL, once per loss."""
+        timeout = self.model.params["FS_GCS_TIMEOUT"]
+        if timeout <= 0 or self._last_gcs is None or wall - self._last_gcs <= timeout:
+            return
+        self._last_gcs = None
+        self.model.trigger_failsafe("gcs")
+        self._flush_events()
+
+    def _expire_peers(self, wall: float) -> None:
+        stale = [addr for addr, seen in self.peers.items() if wall - seen > PEER_TTL_S]
+        for addr in stale:
+            del self.peers[addr]

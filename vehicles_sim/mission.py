@@ -1,0 +1,95 @@
+"""Mission items as plain data and the check that decides whether the vehicle can fly one.
+
+The vehicle keeps items exactly as uploaded (so a download returns them bit for bit) and, as
+ArduPilot does, treats item 0 as the home slot: flying starts at item 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+NAV_LOITER_TIME = mavlink.MAV_CMD_NAV_LOITER_TIME
+NAV_RETURN_TO_LAUNCH = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+NAV_LAND = mavlink.MAV_CMD_NAV_LAND
+NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+
+FLOWN_NAV_COMMANDS = frozenset(
+    {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF}
+)
+POSITIONED_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF})
+
+RELATIVE_FRAMES = frozenset(
+    {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+)
+ABSOLUTE_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT})
+POSITION_FRAMES = RELATIVE_FRAMES | ABSOLUTE_FRAMES
+ANY_FRAMES = POSITION_FRAMES | {mavlink.MAV_FRAME_MISSION}
+
+DEFAULT_CAPACITY = 1000
+"""Items a vehicle stores; a longer upload is refused with MAV_MISSION_NO_SPACE."""
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MISSION_ITEM_INT, field for field (x, y are degrees * 1e7)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+
+    @property
+    def lat(self) -> float:
+        return self.x / 1e7
+
+    @property
+    def lon(self) -> float:
+        return self.y / 1e7
+
+    @property
+    def has_position(self) -> bool:
+        """NAV_LAND and NAV_TAKEOFF may leave lat/lon 0: "here"."""
+        return self.command in POSITIONED_COMMANDS and (self.x != 0 or self.y != 0)
+
+
+def check_item(item: MissionItem) -> int:
+    """The MAV_MISSION_RESULT the vehicle answers for `item` (MAV_MISSION_ACCEPTED if it flies).
+
+    Unknown NAV commands are refused (the vehicle could not fly past them); other commands
+    (DO_*, CONDITION_*) are stored and skipped, except DO_CHANGE_SPEED, which is obeyed.
+    """
+    is_nav = item.command < mavlink.MAV_CMD_NAV_LAST
+    if is_nav and item.command not in FLOWN_NAV_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    frames = POSITION_FRAMES if item.command in POSITIONED_COMMANDS else ANY_FRAMES
+    if item.frame not in frames:
+        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    if item.command in POSITIONED_COMMANDS:
+        if not -90e7 <= item.x <= 90e7:
+            return mavlink.MAV_MISSION_INVALID_PARAM5_X
+        if not -180e7 <= item.y <= 180e7:
+            return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+        if not math.isfinite(item.z):
+            return mavlink.MAV_MISSION_INVALID_PARAM7
+    if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and not item.param1 >= 0.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM1
+    return mavlink.MAV_MISSION_ACCEPTED
+
+
+def relative_alt(item: MissionItem, home_alt_amsl: float) -> float:
+    """The item's altitude above home, m."""
+    return item.z - home_alt_amsl if item.frame in ABSOLUTE_FRAMES else item.z

@@ -1,0 +1,193 @@
+"""Telemetry messages built from the vehicle model, and the schedule of their rates.
+
+Rates are in wall-clock Hz (the client reads them in real time); the stamps inside the
+messages are simulated time, so at speed-up 100 consecutive 10 Hz positions are 10 s apart.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicles_sim.clock import time_boot_ms
+from vehicles_sim.energy import flight_power
+from vehicles_sim.modes import CopterMode
+from vehicles_sim.vehicle import VehicleModel
+
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_GEOFENCE
+    | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
+"""Present, enabled and healthy; GEOFENCE must be set or MAVProxy reports a fence breach."""
+
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+)
+
+GUIDED_MODES = frozenset({CopterMode.AUTO, CopterMode.GUIDED, CopterMode.RTL, CopterMode.LAND})
+
+Builder = Callable[[VehicleModel], mavlink.MAVLink_message]
+
+
+def heartbeat(v: VehicleModel) -> mavlink.MAVLink_message:
+    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if v.mode in GUIDED_MODES:
+        base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    if v.armed:
+        base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    status = mavlink.MAV_STATE_ACTIVE if v.armed else mavlink.MAV_STATE_STANDBY
+    return mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(v.mode),
+        status, 3)
+
+
+def global_position_int(v: VehicleModel) -> mavlink.MAVLink_message:
+    lat, lon, alt = v.frame.to_geodetic(*v.position)
+    ve, vn, vu = v.velocity
+    return mavlink.MAVLink_global_position_int_message(
+        time_boot_ms(v.sim_time), round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+        round(v.position[2] * 1000), round(vn * 100), round(ve * 100), round(-vu * 100),
+        _heading_cdeg(v))
+
+
+def gps_raw_int(v: VehicleModel) -> mavlink.MAVLink_message:
+    lat, lon, alt = v.frame.to_geodetic(*v.position)
+    speed = math.hypot(v.velocity[0], v.velocity[1])
+    return mavlink.MAVLink_gps_raw_int_message(
+        int(v.sim_time * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
+        round(alt * 1000), 80, 120, round(speed * 100), _heading_cdeg(v), 14)
+
+
+def attitude(v: VehicleModel) -> mavlink.MAVLink_message:
+    yaw = math.radians(_heading_cdeg(v) / 100.0)
+    return mavlink.MAVLink_attitude_message(time_boot_ms(v.sim_time), 0.0, 0.0,
+                                            yaw if yaw <= math.pi else yaw - 2 * math.pi,
+                                            0.0, 0.0, 0.0)
+
+
+def vfr_hud(v: VehicleModel) -> mavlink.MAVLink_message:
+    speed = math.hypot(v.velocity[0], v.velocity[1])
+    throttle = 0 if v.landed else 50
+    return mavlink.MAVLink_vfr_hud_message(speed, speed, round(_heading_cdeg(v) / 100) % 360,
+                                           throttle, v.frame.alt0 + v.position[2], v.velocity[2])
+
+
+def sys_status(v: VehicleModel) -> mavlink.MAVLink_message:
+    volts = v.battery.voltage
+    return mavlink.MAVLink_sys_status_message(
+        SENSORS, SENSORS, SENSORS, 100, round(volts * 1000), round(_current_a(v) * 100),
+        round(v.battery.remaining_pct), 0, 0, 0, 0, 0, 0)
+
+
+def battery_status(v: VehicleModel) -> mavlink.MAVLink_message:
+    cell_mv = round(v.battery.voltage / 4 * 1000)
+    cells = [cell_mv] * 4 + [65535] * 6
+    used_mah = v.battery.used_j / v.battery.voltage / 3.6
+    return mavlink.MAVLink_battery_status_message(
+        0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, cells,
+        round(_current_a(v) * 100), round(used_mah), round(v.battery.used_j / 100),
+        round(v.battery.remaining_pct), 0, mavlink.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0],
+        0, 0)
+
+
+def extended_sys_state(v: VehicleModel) -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_extended_sys_state_message(
+        mavlink.MAV_VTOL_STATE_UNDEFINED, int(v.landed_state))
+
+
+def home_position(v: VehicleModel) -> mavlink.MAVLink_message:
+    f = v.frame
+    return mavlink.MAVLink_home_position_message(
+        round(f.lat0 * 1e7), round(f.lon0 * 1e7), round(f.alt0 * 1000), 0.0, 0.0, 0.0,
+        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(v.sim_time * 1e6))
+
+
+def mission_current(v: VehicleModel, seq: int | None = None) -> mavlink.MAVLink_message:
+    """seq (now, or as of an earlier event) and total per MAVLink: home (item 0) is not
+    counted, so on the last item seq == total."""
+    total = len(v.mission) - 1 if len(v.mission) > 1 else 65535
+    current = v.current_seq if seq is None else seq
+    return mavlink.MAVLink_mission_current_message(current, total, int(v.mission_state), 0)
+
+
+def autopilot_version(v: VehicleModel, uid: int) -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_autopilot_version_message(
+        CAPABILITIES, 0x04050000 | 0xFF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid)
+
+
+def _heading_cdeg(v: VehicleModel) -> int:
+    ve, vn, _ = v.velocity
+    if ve == 0.0 and vn == 0.0:
+        return 0
+    return round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100) % 36000
+
+
+def _current_a(v: VehicleModel) -> float:
+    if v.landed or not v.armed:
+        return 0.0
+    speed = math.hypot(v.velocity[0], v.velocity[1])
+    return flight_power(speed, v.rotor) / v.battery.voltage
+
+
+STREAMS: dict[int, tuple[Builder, float]] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (global_position_int, 5.0),
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: (attitude, 4.0),
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: (vfr_hud, 2.0),
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: (sys_status, 1.0),
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: (battery_status, 1.0),
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: (extended_sys_state, 1.0),
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: (gps_raw_int, 1.0),
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: (mission_current, 1.0),
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: (home_position, 0.5),
+}
+"""Streamed messages with their default rates, Hz (SET_MESSAGE_INTERVAL changes them)."""
+
+
+class StreamSchedule:
+    """When each stream is next due, in wall seconds; an interval of 0 means off."""
+
+    def __init__(self, rates_hz: dict[int, float] | None = None):
+        self.intervals: dict[int, float] = {
+            msg_id: 1.0 / rate for msg_id, (_, rate) in STREAMS.items()}
+        for msg_id, rate in (rates_hz or {}).items():
+            self.set_rate(msg_id, rate)
+        self._due: dict[int, float] = dict.fromkeys(STREAMS, 0.0)
+
+    def set_rate(self, msg_id: int, rate_hz: float) -> bool:
+        if msg_id not in STREAMS:
+            return False
+        self.intervals[msg_id] = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        return True
+
+    def set_interval_us(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else microseconds."""
+        if msg_id not in STREAMS:
+            return False
+        if interval_us < 0:
+            return self.set_rate(msg_id, 0.0)
+        if interval_us == 0:
+            return self.set_rate(msg_id, STREAMS[msg_id][1])
+        return self.set_rate(msg_id, 1e6 / interval_us)
+
+    def interval_us(self, msg_id: int) -> int:
+        if msg_id not in STREAMS:
+            return 0
+        interval = self.intervals[msg_id]
+        return round(interval * 1e6) if interval > 0 else -1
+
+    def due(self, wall: float) -> list[int]:
+        """Streams due at `wall`, each moved to its next slot (never bunching after a stall)."""
+        ready = []
+        for msg_id, interval in self.intervals.items():
+            if interval > 0 and wall >= self._due[msg_id]:
+                ready.append(msg_id)
+                following = self._due[msg_id] + interval
+                self._due[msg_id] = following if following > wall else wall + interval
+        return ready
