@@ -6,6 +6,7 @@ The schema is documented field by field in docs/mission-files.md.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -214,11 +215,36 @@ def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
                 if isinstance(key, yaml.ScalarNode) and key.value == part:
                     child = value
                     break
-        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int):
-            if 0 <= part < len(node.value):
-                child = node.value[part]
+        elif (isinstance(node, yaml.SequenceNode) and isinstance(part, int)
+              and 0 <= part < len(node.value)):
+            child = node.value[part]
         if child is None:
             break
         node = child
         line = node.start_mark.line + 1
     return line
+
+
+def _flow(values: dict[str, Any]) -> str:
+    parts = []
+    for key, value in values.items():
+        text = json.dumps(value) if isinstance(value, str) else repr(value)
+        parts.append(f"{key}: {text.lower() if isinstance(value, bool) else text}")
+    return "{" + ", ".join(parts) + "}"
+
+
+def to_yaml(mission: Mission, comment: str = "") -> str:
+    """Mission file text for `mission`, one target per line; `parse_mission` reads it back."""
+    lines = [f"# {c}" if c else "#" for c in comment.splitlines()]
+    lines.append(f"name: {json.dumps(mission.name)}")
+    lines.append(f"origin: {_flow(mission.origin.model_dump())}")
+    lines.append(f"altitude_m: {mission.altitude_m!r}")
+    lines.append(f"speed_mps: {mission.speed_mps!r}")
+    lines.append(f"swarm: {_flow(mission.swarm.model_dump())}")
+    lines.append(f"planner: {_flow(mission.planner.model_dump())}")
+    lines.append("targets:")
+    for t in mission.targets:
+        fields = t.model_dump(exclude_none=True)
+        fields["task_gb"] = fields.pop("task_gb")
+        lines.append(f"  - {_flow(fields)}")
+    return "\n".join(lines) + "\n"

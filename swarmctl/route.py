@@ -1,4 +1,4 @@
-"""The planner's output as plain data: what the mission builder flies and the environment replays."""
+"""The planner's output as plain data: what the mission builder flies, the environment replays."""
 
 from __future__ import annotations
 
