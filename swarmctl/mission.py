@@ -147,6 +147,28 @@ def load_mission(path: str | Path) -> Mission:
     return parse_mission(raw, name)
 
 
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's safe loader where PyYAML has it (10x faster on files with thousands of targets)."""
+
+
+def _refuse_duplicate_keys(root: yaml.Node, name: str) -> None:
+    """YAML lets a later key silently replace an earlier one; a mission file must not."""
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            seen: set[str] = set()
+            for key, value in node.value:
+                if isinstance(key, yaml.ScalarNode):
+                    if key.value in seen:
+                        raise MissionFileError(name, f"duplicate key '{key.value}'",
+                                               line=key.start_mark.line + 1)
+                    seen.add(key.value)
+                stack.append(value)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+
+
 def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
     """Validate mission YAML given as bytes or text; `name` is used in error messages."""
     if isinstance(raw, bytes):
@@ -156,9 +178,12 @@ def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
             raise MissionFileError(name, f"not UTF-8 text (byte {exc.start})") from None
     else:
         text = raw
+    loader = _Loader(text)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is not None:
+            _refuse_duplicate_keys(node, name)
+        data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
@@ -166,6 +191,8 @@ def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
         raise MissionFileError(name, f"not valid YAML: {problem}", line=line) from None
     except RecursionError:
         raise MissionFileError(name, "not valid YAML: nesting too deep") from None
+    finally:
+        loader.dispose()
     if not isinstance(data, dict):
         kind = "empty" if data is None else type(data).__name__
         raise MissionFileError(name, f"expected a mapping of fields at the top, got {kind}",

@@ -1,0 +1,62 @@
+"""What `swarmctl plan` writes: plan.json, route.png, mission.plan and mission.waypoints."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from swarmctl.mission import Mission
+from swarmctl.mission_builder import build_missions
+from swarmctl.plan_files import Home, write_qgc_plan, write_wpl
+from swarmctl.route import Route
+from swarmctl.route_plot import write_route_png
+
+FILES = ("plan.json", "route.png", "mission.plan", "mission.waypoints")
+
+
+def gain_pct(route: Route, baseline: Route) -> float:
+    """Reduction of F versus the baseline, in percent (the paper's Fig. 5c measure)."""
+    return 100.0 * (1.0 - route.cost / baseline.cost) if baseline.cost else 0.0
+
+
+def _summary(route: Route) -> dict[str, Any]:
+    return {"sequence": list(route.sequence), "cost": route.cost, "distance_m": route.distance_m}
+
+
+def plan_json(route: Route, greedy: Route, planner_s: float) -> dict[str, Any]:
+    """The plan.json document: the issue's fields, plus stops with their hover times."""
+    return {
+        "mission": route.mission,
+        "method": route.method,
+        "seed": route.seed,
+        **_summary(route),
+        "legs": [
+            {"from": leg.from_id, "to": leg.to_id, "distance_m": leg.distance_m,
+             "t_next_s": leg.t_next_s, "t_q_s": leg.t_q_s}
+            for leg in route.legs
+        ],
+        "stops": [
+            {"id": s.id, "east_m": s.east_m, "north_m": s.north_m, "task_gb": s.task_gb,
+             "hover_s": s.hover_s}
+            for s in route.stops
+        ],
+        "hover_s": sum(s.hover_s for s in route.stops),
+        "planner_s": planner_s,
+        "baseline": {"greedy": {**_summary(greedy), "gain_pct": gain_pct(route, greedy)}},
+    }
+
+
+def write_plan_outputs(out: Path, mission: Mission, route: Route, greedy: Route,
+                       planner_s: float) -> tuple[Path, ...]:
+    """Write the four files for the leader's route into `out` (created if missing)."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = tuple(out / f for f in FILES)
+    paths[0].write_text(json.dumps(plan_json(route, greedy, planner_s), indent=2) + "\n")
+    write_route_png(paths[1], route, greedy)
+    leader = build_missions(route, mission)[0]
+    o = mission.origin
+    home = Home(o.lat, o.lon, o.alt_m)
+    write_qgc_plan(paths[2], leader.items, home, mission.speed_mps)
+    write_wpl(paths[3], leader.items, home)
+    return paths

@@ -1,0 +1,205 @@
+"""Broken mission files: each gives one clear MissionFileError (exit code 2), never a traceback.
+
+Hand-broken cases enumerate every field with values that must be refused; hypothesis adds
+random bytes, random text and random values at random fields. `load_mission`/`parse_mission`
+take most cases (a subprocess each would be too slow); a sample goes through the real
+`swarmctl validate` process.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from swarmctl.errors import MissionFileError
+from swarmctl.mission import MAX_TARGETS, Mission, parse_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+NAME = "broken.yaml"
+
+VALID: dict[str, Any] = {
+    "name": "fuzz",
+    "origin": {"lat": 47.397742, "lon": 8.545594, "alt_m": 488.0},
+    "altitude_m": 120.0,
+    "speed_mps": 20.0,
+    "swarm": {"vehicles": 9, "formation": "v", "spacing_m": 30.0},
+    "planner": {"method": "randomized-greedy", "k": 5, "theta": 0.5, "rho": 0.5,
+                "processing_rate_gb_per_min": 10.0, "restarts": 64, "seed": 1,
+                "refine": True, "time_limit_s": 2.0},
+    "targets": [
+        {"id": "T1", "east_m": 1200.0, "north_m": -3400.0, "task_gb": 35.0},
+        {"id": "T2", "lat": 47.41, "lon": 8.55, "task_gb": 0.0},
+    ],
+}
+NAN, INF = float("nan"), float("inf")
+NOT_NUMBERS = [None, "abc", [], {}, True, NAN, INF, -INF]
+POSITIVE = [*NOT_NUMBERS, 0.0, -1.0, -1e9]
+BAD: dict[tuple[Any, ...], list[Any]] = {
+    ("name",): [None, 5, 1.5, [], {}, "", "n" * 129, True],
+    ("origin",): [None, "home", [], 5],
+    ("origin", "lat"): [*NOT_NUMBERS, 90.5, -91, 1e300],
+    ("origin", "lon"): [*NOT_NUMBERS, 180.01, -200],
+    ("origin", "alt_m"): NOT_NUMBERS[1:],
+    ("altitude_m",): [*POSITIVE, 10001.0],
+    ("speed_mps",): [*POSITIVE, 100.5],
+    ("swarm",): [None, 9, [], "nine"],
+    ("swarm", "vehicles"): [None, 0, -3, 251, 10**12, 1.5, "9", True, NAN],
+    ("swarm", "formation"): [None, "circle", 3, [], ""],
+    ("swarm", "spacing_m"): POSITIVE,
+    ("planner",): [None, "fast", 3, []],
+    ("planner", "method"): [None, "genetic", 1, ""],
+    ("planner", "k"): [None, 0, -1, 1001, 2.5, "5", False],
+    ("planner", "theta"): [*NOT_NUMBERS, -0.1],
+    ("planner", "rho"): [*NOT_NUMBERS, -1],
+    ("planner", "processing_rate_gb_per_min"): POSITIVE,
+    ("planner", "restarts"): [None, 0, -5, 100001, 1.0, "64"],
+    ("planner", "seed"): [None, -1, 0.5, "1", [1]],
+    ("planner", "refine"): [None, "yes", 1, 0, "true"],
+    ("planner", "time_limit_s"): POSITIVE,
+    ("targets",): [None, [], "T1", {}, 5, [None], [5], ["T1"]],
+    ("targets", 0, "id"): [None, 7, "", "x" * 65, []],
+    ("targets", 0, "task_gb"): [*NOT_NUMBERS, -0.001, -80, 1e6 + 1],
+    ("targets", 0, "east_m"): [*NOT_NUMBERS[1:], None],
+    ("targets", 0, "north_m"): [*NOT_NUMBERS[1:], None],
+    ("targets", 1, "lat"): [*NOT_NUMBERS[1:], None, 95.0],
+    ("targets", 1, "lon"): [*NOT_NUMBERS[1:], None, -181.0],
+}
+REQUIRED = [("name",), ("origin",), ("origin", "lat"), ("origin", "lon"), ("altitude_m",),
+            ("speed_mps",), ("swarm",), ("swarm", "vehicles"), ("targets",), ("targets", 0, "id"),
+            ("targets", 0, "task_gb"), ("targets", 0, "east_m"), ("targets", 1, "lon")]
+
+
+def mutate(path: tuple[Any, ...], value: Any, delete: bool = False) -> dict[str, Any]:
+    doc = copy.deepcopy(VALID)
+    node = doc
+    for part in path[:-1]:
+        node = node[part]
+    if delete:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+def expect_error(text: str | bytes) -> MissionFileError:
+    with pytest.raises(MissionFileError) as info:
+        parse_mission(text, NAME)
+    err = info.value
+    msg = str(err)
+    assert msg.startswith(NAME) and "\n" not in msg and len(msg) < 400
+    assert err.reason and "Traceback" not in msg
+    return err
+
+
+def field_of(path: tuple[Any, ...]) -> str:
+    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+
+
+def test_the_valid_base_parses() -> None:
+    assert isinstance(parse_mission(yaml.safe_dump(VALID), NAME), Mission)
+
+
+CASES = [(path, v) for path, values in BAD.items() for v in values]
+
+
+@pytest.mark.parametrize(("path", "value"), CASES, ids=[f"{field_of(p)}={v!r}"[:60]
+                                                        for p, v in CASES])
+def test_bad_value_names_the_field_and_line(path: tuple[Any, ...], value: Any) -> None:
+    err = expect_error(yaml.safe_dump(mutate(path, value), sort_keys=False))
+    assert err.field is not None and err.field.startswith(field_of(path[:1]))
+    assert err.line is not None
+
+
+@pytest.mark.parametrize("path", REQUIRED, ids=[field_of(p) for p in REQUIRED])
+def test_missing_required_field(path: tuple[Any, ...]) -> None:
+    err = expect_error(yaml.safe_dump(mutate(path, None, delete=True), sort_keys=False))
+    assert err.field is not None and err.field.startswith(field_of(path[:1]))
+
+
+HAND_BROKEN: list[tuple[str, str | bytes, str]] = [
+    ("duplicate id", yaml.safe_dump(mutate(("targets", 1, "id"), "T1")), "duplicate target id"),
+    ("unknown field", yaml.safe_dump({**VALID, "spead_mps": 3}), "unknown field"),
+    ("unknown nested", yaml.safe_dump(mutate(("swarm", "vehicels"), 3)), "unknown field"),
+    ("both positions", yaml.safe_dump(mutate(("targets", 0, "lat"), 47.0)), "either"),
+    ("no position", yaml.safe_dump(mutate(("targets", 0), {"id": "T1", "task_gb": 1.0})),
+     "either"),
+    ("huge W", yaml.safe_dump({k: v for k, v in VALID.items() if k != "targets"}) + "targets:\n"
+     + "".join(f"  - {{id: T{i}, east_m: 1, north_m: 1, task_gb: 1}}\n"
+               for i in range(MAX_TARGETS + 1)), "at most"),
+    ("empty file", "", "empty"),
+    ("a list", "- 1\n- 2\n", "got list"),
+    ("a scalar", "42\n", "got int"),
+    ("tab indent", "name: x\n\torigin: 3\n", "not valid YAML"),
+    ("unclosed flow", "name: x\norigin: {lat: 1, lon: 2\n", "not valid YAML"),
+    ("bad utf-8", b"name: \xff\xfe\n", "not UTF-8"),
+    ("binary", bytes(range(256)), "not UTF-8"),
+    ("nul bytes", "name: a\x00b\n", "not valid YAML"),
+    ("python tag", "name: !!python/object:os.system x\n", "not valid YAML"),
+    ("deep nesting", "[" * 5000 + "]" * 5000, "not valid YAML"),
+    ("nan literal", yaml.safe_dump(VALID).replace("speed_mps: 20.0", "speed_mps: .nan"),
+     "finite"),
+    ("duplicate key", yaml.safe_dump(VALID) + "speed_mps: 30.0\n", "duplicate key 'speed_mps'"),
+    ("nested duplicate", yaml.safe_dump(VALID).replace("  k: 5\n", "  k: 5\n  k: 6\n"),
+     "duplicate key 'k'"),
+    ("alias bomb", "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a]\n"
+     "c: &c [*b, *b, *b, *b, *b, *b, *b, *b]\nd: &d [*c, *c, *c, *c, *c, *c, *c, *c]\n"
+     "name: [*d, *d, *d, *d, *d, *d, *d, *d]\n", "field 'name'"),
+]
+
+
+@pytest.mark.parametrize(("text", "expect"), [(t, e) for _, t, e in HAND_BROKEN],
+                         ids=[n for n, _, _ in HAND_BROKEN])
+def test_hand_broken(text: str | bytes, expect: str) -> None:
+    assert expect in str(expect_error(text))
+
+
+def test_case_count_is_over_200() -> None:
+    assert len(CASES) + len(REQUIRED) + len(HAND_BROKEN) >= 200
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=300))
+def test_random_bytes_never_crash(raw: bytes) -> None:
+    expect_error(raw)
+
+
+scalars = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=8))
+values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=3)
+                      | st.dictionaries(st.text(max_size=5), inner, max_size=3), max_leaves=6)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.sampled_from(sorted(BAD, key=field_of)), values)
+def test_random_values_at_fields_give_a_mission_or_one_clear_error(
+        path: tuple[Any, ...], value: Any) -> None:
+    text = yaml.safe_dump(mutate(path, value), sort_keys=False)
+    try:
+        mission = parse_mission(text, NAME)
+    except MissionFileError as err:
+        assert str(err).startswith(NAME) and "\n" not in str(err)
+        return
+    assert all(math.isfinite(x) for x in (mission.altitude_m, mission.speed_mps))
+
+
+def test_sample_through_the_real_cli(tmp_path: Path) -> None:
+    sample = [yaml.safe_dump(mutate(("targets", 0, "task_gb"), -4.0)),
+              yaml.safe_dump(mutate(("targets", 1, "id"), "T1")),
+              yaml.safe_dump(mutate(("swarm", "vehicles"), 0)),
+              "name: [unclosed\n", b"\x89PNG\r\n\x1a\n\x00\x00"]
+    for i, text in enumerate(sample):
+        path = tmp_path / f"bad{i}.yaml"
+        path.write_bytes(text if isinstance(text, bytes) else text.encode())
+        res = subprocess.run([sys.executable, "-m", "swarmctl", "validate", str(path)],
+                             capture_output=True, text=True, cwd=ROOT)
+        assert res.returncode == 2, res.stdout
+        assert "Traceback" not in res.stderr
+        assert str(path) in res.stderr and len(res.stderr.strip().splitlines()) <= 2
