@@ -1,0 +1,1 @@
+"""The zenoh bus between vehicle processes: config, key layout, codecs, liveliness."""

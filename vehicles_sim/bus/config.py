@@ -1,0 +1,103 @@
+"""zenoh session configurations as plain dicts: peer on loopback, client of a router, router.
+
+The builders return JSON-able dicts so they can be checked without opening a socket;
+`to_zenoh` turns one into a `zenoh.Config`. Every builder switches multicast scouting off:
+it sends to 224.0.0.224 on the real interface, and our runs must stay on loopback.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import dataclass
+from typing import Any, Literal
+
+Mode = Literal["peer", "client", "router"]
+
+LOOPBACK = "127.0.0.1"
+DEFAULT_ROUTER_ENDPOINT = f"tcp/{LOOPBACK}:7447"
+
+
+@dataclass(frozen=True)
+class ShmSettings:
+    """Shared memory between processes on one host (the zenoh wheel is built with it).
+
+    `pool_bytes` is the pool zenoh copies large `bytes` payloads into on its own
+    ("transport optimization"); payloads above `threshold_bytes` use it. The default
+    pool of 16 MB holds only one 8 MB tensor in flight, so we size it for several.
+    """
+
+    enabled: bool = True
+    pool_bytes: int = 64 << 20
+    threshold_bytes: int = 3072
+
+
+def tcp_endpoint(port: int, host: str = LOOPBACK) -> str:
+    """A zenoh locator, e.g. `tcp/127.0.0.1:7447`."""
+    return f"tcp/{host}:{port}"
+
+
+def free_tcp_endpoint(host: str = LOOPBACK) -> str:
+    """A loopback endpoint on a port the OS reports free now (tests never hard-code ports)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return tcp_endpoint(s.getsockname()[1], host)
+
+
+def check_endpoint(endpoint: str) -> str:
+    """Reject anything but `tcp/HOST:PORT`, the only locator form our runs use."""
+    proto, sep, rest = endpoint.partition("/")
+    host, colon, port = rest.rpartition(":")
+    if proto != "tcp" or not sep or not colon or not host or not port.isdigit():
+        raise ValueError(f"zenoh endpoint {endpoint!r} is not of the form tcp/HOST:PORT")
+    if not 0 < int(port) < 65536:
+        raise ValueError(f"zenoh endpoint {endpoint!r} has port {port} outside 1..65535")
+    return endpoint
+
+
+def _base(mode: Mode, listen: list[str], connect: list[str], shm: ShmSettings) -> dict[str, Any]:
+    return {
+        "mode": mode,
+        "listen": {"endpoints": [check_endpoint(e) for e in listen]},
+        "connect": {"endpoints": [check_endpoint(e) for e in connect]},
+        "scouting": {
+            "multicast": {"enabled": False},
+            # Gossip over the explicit links lets peers that only know one endpoint find
+            # the others, which is how a vehicle that joins late meets the whole swarm.
+            "gossip": {"enabled": True},
+        },
+        "transport": {
+            "shared_memory": {
+                "enabled": shm.enabled,
+                "transport_optimization": {
+                    "enabled": shm.enabled,
+                    "pool_size": shm.pool_bytes,
+                    "message_size_threshold": shm.threshold_bytes,
+                },
+            },
+        },
+    }
+
+
+def peer_config(
+    listen: str, connect: list[str] | tuple[str, ...] = (), shm: ShmSettings | None = None
+) -> dict[str, Any]:
+    """The embedded default: a peer listening on its own loopback port, linked to the others."""
+    return _base("peer", [listen], [e for e in connect if e != listen], shm or ShmSettings())
+
+
+def client_config(router: str, shm: ShmSettings | None = None) -> dict[str, Any]:
+    """A client that reaches everyone through one router (`--connect tcp/HOST:7447`)."""
+    return _base("client", [], [router], shm or ShmSettings())
+
+
+def router_config(listen: str = DEFAULT_ROUTER_ENDPOINT) -> dict[str, Any]:
+    """A router (the Python wheel runs as one; there is no zenohd here)."""
+    return _base("router", [listen], [], ShmSettings())
+
+
+def to_zenoh(config: dict[str, Any]) -> Any:
+    """Build the `zenoh.Config` (imported here so importing this module stays cheap)."""
+    import zenoh
+
+    return zenoh.Config.from_json5(json.dumps(config))
