@@ -1,0 +1,127 @@
+"""Signed policy messages and the policy slot: pure functions, no sockets."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load, save
+
+from vehicles_sim.bus.policy_msg import (
+    PolicyMeta,
+    PolicyRejected,
+    PolicySlot,
+    encode_unsigned,
+    load_key,
+    sign,
+    verify,
+)
+
+KEY = b"k" * 32
+META = PolicyMeta(version=4, architecture="gdm-actor", obs_shape=(17,), act_shape=(25,))
+WEIGHTS = save({"eps.0.weight": torch.arange(6.0).reshape(2, 3), "eps.0.bias": torch.ones(2)})
+
+
+def _reason(data: bytes, **kwargs) -> str:
+    with pytest.raises(PolicyRejected) as info:
+        verify(data, kwargs.pop("key", KEY), kwargs.pop("obs", (17,)), kwargs.pop("act", (25,)),
+               **kwargs)
+    return info.value.reason
+
+
+def test_signed_policy_verifies_and_carries_weights_and_metadata() -> None:
+    msg = verify(sign(META, WEIGHTS, KEY), KEY, (17,), (25,), architecture="gdm-actor")
+    assert msg.meta == META
+    assert torch.equal(load(msg.weights)["eps.0.weight"], torch.arange(6.0).reshape(2, 3))
+
+
+def test_signature_is_hmac_sha256_over_everything_before_it() -> None:
+    import hashlib
+    import hmac
+
+    data = sign(META, WEIGHTS, KEY)
+    assert data[-32:] == hmac.new(KEY, data[:-32], hashlib.sha256).digest()
+
+
+@pytest.mark.parametrize("where", [12, 40, -40], ids=["metadata", "weights-head", "weights-tail"])
+def test_any_flipped_byte_is_a_bad_signature(where: int) -> None:
+    data = bytearray(sign(META, WEIGHTS, KEY))
+    data[where] ^= 0x01
+    assert _reason(bytes(data)) == "bad-signature"
+
+
+def test_forged_metadata_with_matching_shapes_is_still_rejected() -> None:
+    data = sign(META, WEIGHTS, KEY).replace(b'"version":4', b'"version":9')
+    assert _reason(data) == "bad-signature"
+
+
+def test_wrong_key_unsigned_and_truncated_messages_are_rejected() -> None:
+    assert _reason(sign(META, WEIGHTS, KEY), key=b"x" * 32) == "bad-signature"
+    assert _reason(encode_unsigned(META, WEIGHTS)) == "unsigned"
+    assert _reason(sign(META, WEIGHTS, KEY)[:10]) == "malformed"
+    assert _reason(b"PICKLE" + bytes(40)) == "malformed"
+
+
+def test_mismatched_interface_is_rejected_after_the_signature() -> None:
+    data = sign(META, WEIGHTS, KEY)
+    assert _reason(data, obs=(18,)) == "shape-mismatch"
+    assert _reason(data, act=(5, 5)) == "shape-mismatch"
+    assert _reason(data, architecture="mlp") == "architecture-mismatch"
+
+
+def test_signed_garbage_weights_are_rejected_before_a_swap() -> None:
+    assert _reason(sign(META, b"\x10" + bytes(20), KEY)) == "bad-weights"
+
+
+@pytest.mark.parametrize(
+    "meta",
+    [PolicyMeta(-1, "a", (1,), (1,)), PolicyMeta(1, "", (1,), (1,)),
+     PolicyMeta(1, "a", (0,), (1,))],
+)
+def test_signed_but_invalid_metadata_is_malformed(meta: PolicyMeta) -> None:
+    assert _reason(sign(meta, WEIGHTS, KEY), obs=meta.obs_shape, act=meta.act_shape) == "malformed"
+
+
+def test_load_key_strips_whitespace_and_refuses_short_or_missing_files(tmp_path: Path) -> None:
+    path = tmp_path / "policy.key"
+    path.write_bytes(b"0123456789abcdef0123\n")
+    assert load_key(path) == b"0123456789abcdef0123"
+    path.write_bytes(b"short\n")
+    with pytest.raises(ValueError, match="holds 5 bytes"):
+        load_key(path)
+    with pytest.raises(ValueError, match="No such file"):
+        load_key(tmp_path / "missing.key")
+
+
+def test_slot_swaps_forward_only_and_counts_decisions_per_version() -> None:
+    slot = PolicySlot(1, lambda obs: obs + 1)
+    assert slot.decide(lambda p: p(10)) == (11, 1)
+    assert slot.swap(2, lambda obs: obs * 2) is True
+    assert slot.swap(2, lambda obs: obs * 3) is False  # a re-sent push keeps the running one
+    assert slot.decide(lambda p: p(10)) == (20, 2)
+    with pytest.raises(PolicyRejected, match="older than the running 2") as info:
+        slot.swap(1, lambda obs: obs)
+    assert info.value.reason == "stale-version"
+    assert dict(slot.decisions) == {1: 1, 2: 1}
+
+
+def test_a_swap_during_a_decision_takes_effect_at_the_next_one() -> None:
+    slot: PolicySlot[str] = PolicySlot(1, "old")
+    inside, release = threading.Event(), threading.Event()
+
+    def act(policy: str) -> str:
+        inside.set()
+        release.wait(5)
+        return policy
+
+    result: list[tuple[str, int]] = []
+    worker = threading.Thread(target=lambda: result.append(slot.decide(act)))
+    worker.start()
+    assert inside.wait(5)
+    slot.swap(2, "new")
+    release.set()
+    worker.join(5)
+    assert result == [("old", 1)]
+    assert slot.decide(lambda p: p) == ("new", 2)
