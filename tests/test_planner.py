@@ -78,7 +78,7 @@ def test_two_opt_and_or_opt_deltas_match_recomputed_f() -> None:
     rng = np.random.default_rng(1)
     for _ in range(200):
         nodes = [0, *rng.permutation(np.arange(1, 16)).tolist(), 0]
-        tour = _Tour(c.tolist(), nodes[:])
+        tour = _Tour(c, nodes[:])
         before = tour_cost(c, nodes[1:-1])
         if rng.random() < 0.5:
             i = int(rng.integers(0, 14))

@@ -21,28 +21,34 @@ EPS = 1e-9
 class _Tour:
     """A closed tour [origin, ..., origin] with positions and prefix sums of leg costs."""
 
-    def __init__(self, costs: list[list[float]], nodes: list[int]):
-        self.c = costs
+    def __init__(self, costs: np.ndarray, nodes: list[int]):
+        self.matrix = costs
+        self.c = costs.tolist()
         self.t = nodes
-        self.pos = [0] * len(costs)
-        self.sf = [0.0] * len(nodes)
-        self.sb = [0.0] * len(nodes)
-        self.reindex(1)
+        self.pos = [0] * len(nodes)
+        self.sf = np.zeros(len(nodes))
+        self.sb = np.zeros(len(nodes))
+        self.reindex(1, len(nodes) - 2)
 
     @property
     def cost(self) -> float:
-        return self.sf[-1]
+        return float(self.sf[-1])
 
-    def reindex(self, lo: int) -> None:
-        """Refresh positions and prefix sums from position `lo` on (earlier ones are intact)."""
-        t, c, pos, sf, sb = self.t, self.c, self.pos, self.sf, self.sb
-        lo = max(lo, 1)
-        for p in range(lo, len(t)):
-            a, b = t[p - 1], t[p]
-            pos[b] = p
-            sf[p] = sf[p - 1] + c[a][b]
-            sb[p] = sb[p - 1] + c[b][a]
-        pos[t[0]] = 0
+    def reindex(self, lo: int, hi: int) -> None:
+        """Refresh positions lo..hi and the prefix sums after positions lo..hi changed.
+
+        Legs outside the window are unchanged, so later prefix sums only shift by a constant.
+        """
+        t, pos = self.t, self.pos
+        for p in range(lo, hi + 1):
+            pos[t[p]] = p
+        window = np.asarray(t[lo - 1 : hi + 2])
+        for sums, legs in ((self.sf, self.matrix[window[:-1], window[1:]]),
+                           (self.sb, self.matrix[window[1:], window[:-1]])):
+            fresh = sums[lo - 1] + np.cumsum(legs)
+            shift = fresh[-1] - sums[hi + 1]
+            sums[lo : hi + 2] = fresh
+            sums[hi + 2 :] += shift
 
     def two_opt_delta(self, i: int, j: int) -> float:
         """Change of F when positions i+1..j are reversed (0 <= i, i+2 <= j <= len-2)."""
@@ -54,7 +60,7 @@ class _Tour:
     def two_opt(self, i: int, j: int) -> list[int]:
         t = self.t
         t[i + 1 : j + 1] = t[j:i:-1]
-        self.reindex(i + 1)
+        self.reindex(i + 1, j)
         return [t[i], t[i + 1], t[j], t[j + 1]]
 
     def or_opt_delta(self, s: int, e: int, g: int) -> float:
@@ -69,41 +75,45 @@ class _Tour:
         seg = t[s : e + 1]
         if g > e:
             t[s : g + 1] = t[e + 1 : g + 1] + seg
-            self.reindex(s)
+            self.reindex(s, g)
         else:
             t[g + 1 : e + 1] = seg + t[g + 1 : s]
-            self.reindex(g + 1)
+            self.reindex(g + 1, e)
         return touched
 
     def improve(self, a: int, neighbours: list[int]) -> list[int] | None:
         """Apply the first improving move around target `a`; return the targets it touched.
 
-        Every move tried adds an edge between `a` and a neighbour b; b is skipped unless that
-        edge is cheaper than one of the two edges at `a` now (the usual neighbour-list rule).
+        Every move tried adds an edge between `a` and a neighbour b, and b is skipped unless
+        that edge is cheaper than an edge at `a` now (the usual neighbour-list rule). Or-opt
+        moves a segment of 1-3 targets that starts at `a` to just after b, or one that ends
+        at `a` to just before b.
         """
         pos, last, t, c = self.pos, len(self.t) - 2, self.t, self.c
         p = pos[a]
-        limit = max(c[t[p - 1]][a], c[a][t[p + 1]])
+        into_a, out_of_a = c[t[p - 1]][a], c[a][t[p + 1]]
+        limit = max(into_a, out_of_a)
         for b in neighbours:
-            if c[a][b] >= limit and c[b][a] >= limit:
+            ab, ba = c[a][b], c[b][a]
+            if ab >= limit and ba >= limit:
                 continue
             q = pos[b]
             for i, j in ((p, q), (q, p), (p - 1, q - 1), (q - 1, p - 1)):
                 if i >= 0 and i + 2 <= j <= last and self.two_opt_delta(i, j) < -EPS:
                     return self.two_opt(i, j)
             for length in (1, 2, 3):
-                for s in (p,) if length == 1 else (p, p - length + 1):
-                    e = s + length - 1
-                    if s < 1 or e > last:
-                        continue
-                    for g in (q, q - 1):
-                        if (g > e or g < s - 1) and 0 <= g <= last and \
-                                self.or_opt_delta(s, e, g) < -EPS:
-                            return self.or_opt(s, e, g)
+                if ba < into_a:
+                    s, e, g = p, p + length - 1, q
+                    if e <= last and (g > e or g < s - 1) and self.or_opt_delta(s, e, g) < -EPS:
+                        return self.or_opt(s, e, g)
+                if ab < out_of_a:
+                    s, e, g = p - length + 1, p, q - 1
+                    if s >= 1 and (g > e or g < s - 1) and self.or_opt_delta(s, e, g) < -EPS:
+                        return self.or_opt(s, e, g)
         return None
 
     def local_search(self, nbrs: list[list[int]], active: deque[int]) -> None:
-        queued = [False] * len(self.c)
+        queued = [False] * len(self.t)
         for a in active:
             queued[a] = True
         while active:
@@ -124,7 +134,7 @@ class _Tour:
         p1, p2, p3 = (int(x) for x in cuts)
         touched = [t[p1 - 1], t[p1], t[p2 - 1], t[p2], t[p3 - 1], t[p3]]
         t[p1:p3] = t[p2:p3] + t[p1:p2]
-        self.reindex(p1)
+        self.reindex(p1, p3 - 1)
         return touched
 
 
@@ -134,7 +144,9 @@ def neighbour_lists(distances: np.ndarray, count: int) -> list[list[int]]:
     count = min(count, n - 2)
     d = distances[:, 1:].copy()
     d[np.arange(1, n), np.arange(0, n - 1)] = np.inf
-    near = np.argsort(d, axis=1, kind="stable")[:, :count] + 1
+    part = np.argpartition(d, count - 1, axis=1)[:, :count]
+    rows = np.arange(n)[:, None]
+    near = part[rows, np.argsort(d[rows, part], axis=1, kind="stable")] + 1
     return near.tolist()
 
 
@@ -153,7 +165,7 @@ def refine(
     w = len(order)
     if w < 3:
         return np.asarray(order, dtype=np.int64).copy()
-    tour = _Tour(costs.tolist(), [0, *(int(x) for x in order), 0])
+    tour = _Tour(costs, [0, *(int(x) for x in order), 0])
     nbrs = neighbour_lists(distances, neighbours)
     tour.local_search(nbrs, deque(tour.t[1:-1]))
     if kicks and w >= 8:
@@ -164,5 +176,5 @@ def refine(
             tour.local_search(nbrs, deque(x for x in touched if x != 0))
             if tour.cost > best - EPS:
                 tour.t[:] = saved
-                tour.reindex(1)
+                tour.reindex(1, w)
     return np.asarray(tour.t[1:-1], dtype=np.int64)
