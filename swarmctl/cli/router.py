@@ -1,0 +1,47 @@
+"""`swarmctl router`: a zenoh router from the Python wheel, for multi-machine runs."""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+import click
+from rich.console import Console
+
+from swarmctl.errors import UserError
+
+
+@click.command("router")
+@click.option("--listen", default="tcp/127.0.0.1:7447", show_default=True,
+              help="Endpoint to accept vehicles and controllers on (tcp/HOST:PORT).")
+def router(listen: str) -> None:
+    """Run a zenoh router until Ctrl-C; point runs at it with --connect."""
+    import zenoh
+
+    from vehicles_sim.bus.config import router_config, to_zenoh
+
+    try:
+        config = to_zenoh(router_config(listen))
+    except ValueError as exc:
+        raise UserError(f"--listen: {exc}") from None
+    try:
+        session = zenoh.open(config)
+    except zenoh.ZError as exc:
+        raise UserError(f"cannot start a zenoh router on {listen}: {exc}") from None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    console = Console()
+    console.print(f"zenoh router {session.zid()} listening on {listen} (Ctrl-C stops it)",
+                  highlight=False)
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
+    console.print("router stopped")
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    app.add_command(router)

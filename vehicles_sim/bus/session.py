@@ -1,0 +1,65 @@
+"""Opening zenoh sessions and declaring publishers and subscribers with the per-key QoS.
+
+zenoh runs callbacks on its own threads and prints, then swallows, their exceptions; every
+callback we hand it goes through `LoggedCallback`, so a failure is logged with its
+traceback and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from vehicles_sim.bus.config import to_zenoh
+from vehicles_sim.bus.keys import QOS, Kind
+
+log = logging.getLogger(__name__)
+
+
+def open_session(config: dict[str, Any]) -> zenoh.Session:
+    """Open a session from one of `config.py`'s dicts."""
+    return zenoh.open(to_zenoh(config))
+
+
+def qos_options(kind: Kind) -> dict[str, Any]:
+    """`declare_publisher` keyword arguments for a kind of key (the table in keys.py)."""
+    qos = QOS[kind]
+    return {
+        "reliability": getattr(zenoh.Reliability, qos.reliability),
+        "priority": getattr(zenoh.Priority, qos.priority),
+        "congestion_control": getattr(zenoh.CongestionControl, qos.congestion),
+        "express": qos.express,
+    }
+
+
+def declare_publisher(session: zenoh.Session, key: str, kind: Kind) -> zenoh.Publisher:
+    return session.declare_publisher(key, **qos_options(kind))
+
+
+class LoggedCallback:
+    """Wraps a zenoh callback: exceptions are logged with a traceback and counted."""
+
+    def __init__(self, callback: Callable[[Any], None], what: str):
+        self._callback = callback
+        self._what = what
+        self._lock = threading.Lock()
+        self.failures = 0
+
+    def __call__(self, item: Any) -> None:
+        try:
+            self._callback(item)
+        except Exception:
+            with self._lock:
+                self.failures += 1
+            log.exception("callback for %s failed", self._what)
+
+
+def declare_subscriber(
+    session: zenoh.Session, key: str, callback: Callable[[zenoh.Sample], None]
+) -> zenoh.Subscriber:
+    """A subscriber whose callback's exceptions are logged, not swallowed."""
+    return session.declare_subscriber(key, LoggedCallback(callback, key))
