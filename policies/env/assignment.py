@@ -56,7 +56,7 @@ class Assignment:
     @property
     def stages(self) -> tuple[tuple[int, int, int], ...]:
         """(uav, first cut, last cut) per stage: the UAV runs blocks (first, last]."""
-        starts = (0, *self.split_points[:-1])
+        starts = (0, *self.split_points[:-1])[: len(self.uavs)]
         return tuple(zip(self.uavs, starts, self.split_points, strict=True))
 
     def prefix(self, n_stages: int) -> Assignment:

@@ -1,0 +1,158 @@
+"""The exact optimum of one split decision: the assignment maximising U (Eq. 19) under
+C1-C7, by dynamic programming over (cut position, followers used, UAV holding the data).
+
+State (p, S, u): the data has been run up to cut p, the followers in the bitmask S have taken
+a stage, and UAV u holds the tensor at cut p and runs the next stage. A move picks that
+stage's end b > p and the next UAV v (a follower outside S), or ends the pipeline (v = leader,
+the result goes home). U splits into a sum of per-stage values (`StageTable.value`) plus a
+constant that depends only on how far the pipeline got, so the best value of each state is
+all the future needs. Two value channels run side by side: with the AoI term (used when the
+pipeline reaches L) and without it (an incomplete task pays tau_max instead, Eq. 21).
+
+`brute_force` enumerates every assignment and scores it with the environment's `path_terms`
+and `path_utility`; the tests check both agree.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from policies.env.assignment import LEADER, Assignment
+from policies.env.decision import (
+    StageTable,
+    path_terms,
+    path_utility,
+    stage_path,
+    terminal_constant,
+)
+
+
+@dataclass(frozen=True)
+class OracleResult:
+    assignment: Assignment
+    utility: float
+
+
+def solve(table: StageTable) -> OracleResult:
+    """The best assignment of the decision behind `table` (the empty one if nothing fits)."""
+    state = table.state
+    n, n_blocks = state.n_uavs, state.n_blocks
+    n_f = n - 1
+    n_sets = 1 << n_f
+    dummy = n_sets  # scatter target for moves that would reuse a follower
+    value = np.full((2, n_blocks + 1, n_sets + 1, n), -np.inf)
+    value[:, 0, 0, LEADER] = 0.0
+    follower_bit = 1 << np.arange(n_f)  # follower v = k + 1 has bit k
+    sets = np.arange(n_sets)
+    reuses = (sets[:, None] & follower_bit[None, :]) != 0  # [S, k]: follower k+1 already in S
+    targets = np.where(reuses, dummy, sets[:, None] | follower_bit[None, :])
+    followers = np.arange(1, n)[None, :]
+    g = table.value
+    const = np.array([terminal_constant(state, b) for b in range(n_blocks + 1)])
+    channel = (np.arange(n_blocks + 1) == n_blocks).astype(int)  # AoI counts once complete
+    # Last stage end b with any feasible move from (u, a): later ends cannot be reached.
+    reach = table.feasible.any(axis=3)
+    last_end = np.where(reach.any(axis=2), n_blocks - np.argmax(reach[:, :, ::-1], axis=2), -1)
+    # No pipeline can add more than each UAV's best stage value to what it has so far.
+    gain = np.where(np.isfinite(g), g, -np.inf).reshape(2, n, -1).max(axis=(0, 2))
+    headroom = float(np.clip(gain, 0.0, None).sum())
+    ceiling = (const[n_blocks] + headroom, const[:n_blocks].max() + headroom)
+    best = (terminal_constant(state, 0), None)  # the empty assignment
+    for p in range(n_blocks):
+        for u in range(n):
+            first_end = p if (u == LEADER and p == 0) else p + 1
+            stop = last_end[u, p] + 1
+            if stop <= first_end:
+                continue
+            rows = _worth_expanding(value[:, p, :n_sets, u], follower_bit, u, ceiling, best[0])
+            if rows.size == 0:
+                continue
+            ends_at = np.arange(first_end, stop)
+            here = value[:, p, rows, u]  # [channel, R]
+            stage = g[:, u, p, first_end:stop]  # [channel, b, v]
+            # End the pipeline at b: the result goes back to the leader.
+            ch = channel[ends_at]
+            ends = here[ch] + stage[ch, np.arange(len(ends_at)), LEADER][:, None]  # [b, R]
+            r = np.argmax(ends, axis=1)
+            totals = ends[np.arange(len(ends_at)), r] + const[ends_at]
+            i = int(np.argmax(totals))
+            if totals[i] > best[0] and ends_at[i] > 0:
+                best = (float(totals[i]), (int(ends_at[i]), int(rows[r[i]]), u, p))
+            # Hand the tensor at cut b to a follower outside S.
+            moves = here[:, None, :, None] + stage[:, :, None, 1:]  # [channel, b, R, k]
+            at = (slice(None), slice(first_end, stop), targets[rows], followers)
+            value[at] = np.maximum(value[at], moves)
+    if best[1] is None:
+        return OracleResult(Assignment(), best[0])
+    return OracleResult(_backtrack(table, value, *best[1]), best[0])
+
+
+def _worth_expanding(
+    values: np.ndarray,
+    follower_bit: np.ndarray,
+    u: int,
+    ceiling: tuple[float, float],
+    best: float,
+) -> np.ndarray:
+    """Sets S worth expanding at one (cut, UAV): reachable; able, by an upper bound on what
+    the rest of the pipeline adds, to beat the best assignment found so far; and not beaten
+    in both channels by S minus one follower (which leaves strictly more followers for the
+    rest). Dominance is transitive down the subset chain, so the pruning is exact."""
+    sets = np.arange(values.shape[1])
+    keep = np.isfinite(values[0])
+    keep &= np.maximum(values[1] + ceiling[0], values[0] + ceiling[1]) >= best
+    for k, bit in enumerate(follower_bit):
+        if k + 1 == u:
+            continue
+        has = (sets & bit) != 0
+        sub = values[:, sets ^ bit]
+        keep &= ~(has & (sub[0] >= values[0]) & (sub[1] >= values[1]))
+    return np.flatnonzero(keep)
+
+
+def _backtrack(
+    table: StageTable, value: np.ndarray, end: int, s: int, u: int, p: int
+) -> Assignment:
+    """Rebuild the optimal path from the value table: each state's value is exactly its best
+    predecessor's plus the stage's value (np.maximum keeps one operand bit for bit)."""
+    completed = int(end == table.state.n_blocks)
+    g = table.value[completed]
+    stages = [(u, p, end)]
+    while not (u == LEADER and p == 0):
+        target = value[completed, p, s, u]
+        s_prev = s & ~(1 << (u - 1))
+        for p_prev, u_prev in itertools.product(range(p + 1), range(table.state.n_uavs)):
+            if u_prev == u or not (u_prev == LEADER and p_prev == 0 or p_prev < p):
+                continue
+            if value[completed, p_prev, s_prev, u_prev] + g[u_prev, p_prev, p, u] == target:
+                break
+        else:
+            raise AssertionError("no predecessor reproduces the optimal value")
+        stages.append((u_prev, p_prev, p))
+        u, p, s = u_prev, p_prev, s_prev
+    stages.reverse()
+    kept = [(uav, b) for uav, a, b in stages if b > a]  # drop the leader's raw send
+    return Assignment(tuple(x for x, _ in kept), tuple(b for _, b in kept))
+
+
+def brute_force(table: StageTable) -> OracleResult:
+    """Score every assignment with `path_utility`: exponential, for checking `solve`."""
+    state = table.state
+    n, n_blocks = state.n_uavs, state.n_blocks
+    best = OracleResult(Assignment(), terminal_constant(state, 0))
+    for k in range(1, n + 1):
+        for uavs in itertools.permutations(range(n), k):
+            if LEADER in uavs[1:]:
+                continue
+            for cuts in itertools.combinations(range(1, n_blocks + 1), k):
+                candidate = Assignment(uavs, cuts)
+                terms = path_terms(state, stage_path(candidate))
+                if not terms.feasible.all():
+                    continue
+                u = path_utility(state, terms, candidate.l_completed)
+                if u > best.utility:
+                    best = OracleResult(candidate, u)
+    return best
