@@ -1,0 +1,105 @@
+"""`swarmctl bench bus`: the bus's throughput and latency, between real OS processes."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from swarmctl.errors import UserError
+
+CODEC_SIZES = (64 << 10, 1 << 20, 8 << 20)
+CODEC_TARGET = 0.15
+"""Our codec within 15 % of raw zenoh throughput at 1 MB and 8 MB (issue 7)."""
+
+
+@dataclass
+class Section:
+    """One table of the bench: a title, its rows as plain dicts and lines under it."""
+
+    title: str
+    columns: dict[str, str]
+    """Row key -> column header, in display order."""
+    rows: list[dict[str, Any]]
+    notes: list[str] = field(default_factory=list)
+
+
+def _size_label(n: int) -> str:
+    return f"{n >> 20} MB" if n >= 1 << 20 else f"{n >> 10} KB"
+
+
+def codec_section(rounds: int) -> Section:
+    """TCP socket, raw zenoh bytes and our tensor codec at 64 KB, 1 MB and 8 MB."""
+    from vehicles_sim.bus.bench import LABELS, WINDOW, measure_codec, rows_as_dicts
+
+    rows = rows_as_dicts(measure_codec(list(CODEC_SIZES), rounds=rounds))
+    raw = {r["payload_bytes"]: r["throughput_mb_s"] for r in rows
+           if r["transport"] == LABELS["raw"]}
+    notes = []
+    for row in rows:
+        row["vs_raw_zenoh"] = row["throughput_mb_s"] / raw[row["payload_bytes"]] - 1
+        row["payload"] = _size_label(row["payload_bytes"])
+        if row["transport"] == LABELS["codec"] and row["payload_bytes"] >= 1 << 20:
+            met = row["vs_raw_zenoh"] >= -CODEC_TARGET
+            notes.append(f"codec at {row['payload']}: {row['vs_raw_zenoh']:+.1%} vs raw zenoh "
+                         f"(target within {CODEC_TARGET:.0%}): {'met' if met else 'MISSED'}")
+    columns = {"transport": "transport", "payload": "payload", "messages": "msgs",
+               "throughput_mb_s": "MB/s", "latency_p50_ms": "RTT p50 ms",
+               "vs_raw_zenoh": "vs zenoh bytes"}
+    notes.insert(0, f"one way, {WINDOW} messages in flight, median of {rounds} rounds; "
+                    "RTT: payload out, 1-byte ack back")
+    return Section("Tensor codec between two OS processes on loopback", columns, rows, notes)
+
+
+SECTIONS: dict[str, Callable[[int], Section]] = {"codec": codec_section}
+"""The bench's tables by name. The later rows of issue 7 join here as "split" (one YOLOv5s
+task over 1, 2, 4, 8 follower processes against one whole process) and "hotswap" (push to
+the last ack with 8 vehicles)."""
+
+
+def _cell(key: str, value: Any) -> str:
+    if key == "vs_raw_zenoh":
+        return f"{value:+.1%}"
+    if isinstance(value, float):
+        return f"{value:,.3f}" if key.endswith("_ms") else f"{value:,.0f}"
+    return str(value)
+
+
+def _print(section: Section, console: Console) -> None:
+    table = Table(title=section.title)
+    for header in section.columns.values():
+        table.add_column(header, justify="left" if header == "transport" else "right")
+    for row in section.rows:
+        table.add_row(*(_cell(k, row[k]) for k in section.columns))
+    console.print(table)
+    for note in section.notes:
+        console.print(note, highlight=False)
+
+
+@click.command("bus")
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
+@click.option("--only", type=click.Choice(sorted(SECTIONS)), multiple=True,
+              help="Run only these tables (default: all).")
+@click.option("--rounds", type=int, default=5, show_default=True,
+              help="Measured rounds per cell; the median round is reported.")
+def bus_bench(as_json: bool, only: tuple[str, ...], rounds: int) -> None:
+    """Throughput and latency of the zenoh bus between real OS processes on loopback."""
+    if rounds < 1:
+        raise UserError(f"--rounds must be at least 1, got {rounds}")
+    sections = {name: SECTIONS[name](rounds) for name in (only or SECTIONS)}
+    if as_json:
+        click.echo(json.dumps({name: {"rows": s.rows, "notes": s.notes}
+                               for name, s in sections.items()}, indent=2))
+        return
+    console = Console()
+    for section in sections.values():
+        _print(section, console)
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    bench.add_command(bus_bench)
