@@ -10,9 +10,12 @@ import torch
 from safetensors.torch import load, save
 
 from vehicles_sim.bus.policy_msg import (
+    PolicyAck,
     PolicyMeta,
     PolicyRejected,
     PolicySlot,
+    decode_ack,
+    encode_ack,
     encode_unsigned,
     load_key,
     sign,
@@ -125,3 +128,15 @@ def test_a_swap_during_a_decision_takes_effect_at_the_next_one() -> None:
     worker.join(5)
     assert result == [("old", 1)]
     assert slot.decide(lambda p: p) == ("new", 2)
+
+
+def test_acks_round_trip_and_bad_acks_are_refused() -> None:
+    ok, refused = PolicyAck(3, 5, 5), PolicyAck(4, 4, 5, reason="bad-signature")
+    assert decode_ack(encode_ack(ok)) == ok and ok.accepted
+    assert decode_ack(encode_ack(refused)) == refused and not refused.accepted
+    for bad in (b"{", b"[]", b'{"vehicle":1}',
+                b'{"vehicle":-1,"running":1,"pushed":1,"reason":null}',
+                b'{"vehicle":1,"running":true,"pushed":1,"reason":null}',
+                b'{"vehicle":1,"running":1,"pushed":1,"reason":7}'):
+        with pytest.raises(ValueError, match="policy ack"):
+            decode_ack(bad)

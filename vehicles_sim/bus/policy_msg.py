@@ -203,3 +203,39 @@ class PolicySlot(Generic[P]):
                                                       f"running {running}")
             self._current = (version, policy)
             return True
+
+
+@dataclass(frozen=True)
+class PolicyAck:
+    """A vehicle's answer to a push: the version it now runs, and why it refused, if it did."""
+
+    vehicle: int
+    running: int
+    pushed: int
+    reason: str | None = None
+    """None when `pushed` was installed (or already ran); else a `PolicyRejected.reason`."""
+
+    @property
+    def accepted(self) -> bool:
+        return self.reason is None
+
+
+def encode_ack(ack: PolicyAck) -> bytes:
+    return json.dumps({"vehicle": ack.vehicle, "running": ack.running, "pushed": ack.pushed,
+                       "reason": ack.reason}, separators=(",", ":")).encode()
+
+
+def decode_ack(data: bytes) -> PolicyAck:
+    """Parse an ack; `ValueError` names what is wrong."""
+    try:
+        raw = json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"policy ack is not JSON: {exc}") from None
+    if not isinstance(raw, dict) or set(raw) != {"vehicle", "running", "pushed", "reason"}:
+        raise ValueError(f"policy ack must hold vehicle, running, pushed, reason: {raw!r}")
+    ints = [raw[k] for k in ("vehicle", "running", "pushed")]
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in ints):
+        raise ValueError(f"policy ack ids and versions must be integers >= 0: {raw!r}")
+    if raw["reason"] is not None and not isinstance(raw["reason"], str):
+        raise ValueError(f"policy ack reason must be a string or null: {raw!r}")
+    return PolicyAck(*ints, reason=raw["reason"])
