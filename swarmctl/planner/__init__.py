@@ -16,8 +16,8 @@ from swarmctl.planner.fitness import Problem, fitness, leg_terms
 from swarmctl.planner.reference import guided_local_search
 from swarmctl.planner.refine import refine
 
-KICKS = 32
-"""Iterated-local-search rounds after 2-opt/Or-opt: enough to reach ~1 % of the reference at
+KICKS = 16
+"""Iterated-local-search rounds after 2-opt/Or-opt: enough to reach ~0.1 % of the reference at
 W = 50 (docs/planner.md) while staying far inside 50 ms."""
 
 
