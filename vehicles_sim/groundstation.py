@@ -2,7 +2,7 @@
 
 It binds its own UDP port and talks to the vehicle's listening address; the vehicle answers
 to whoever talks to it. Uploads retry as a ground station should on a lossy link: MISSION_COUNT
-again if no request comes, the awaited item again when the vehicle repeats its request.
+again if no request comes, the last item again when nothing answers it.
 """
 
 from __future__ import annotations
@@ -79,19 +79,18 @@ class GroundStation:
         """Upload `items`; the MISSION_ACK result, or None if the transfer never finished."""
         count = mavlink.MAVLink_mission_count_message(
             *self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
-        self.send(count)
-        requested = False
+        last: mavlink.MAVLink_message = count
+        self.send(last)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             msg = self.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], retry_s)
             if msg is None:
-                if not requested:
-                    self.send(count)
+                self.send(last)
                 continue
             if msg.get_type() == "MISSION_ACK":
                 return msg.type
-            requested = True
-            self.send(item_to_message(items[msg.seq], self.target))
+            last = item_to_message(items[msg.seq], self.target)
+            self.send(last)
         return None
 
     def download(self, timeout_s: float = 10.0, retry_s: float = 0.5

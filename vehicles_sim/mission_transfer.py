@@ -106,7 +106,7 @@ class MissionServer:
         return True
 
     def tick(self, now: float) -> None:
-        """Re-request the awaited item after a timeout; cancel after `max_retries` tries."""
+        """Re-request the awaited item after a timeout; cancel after `max_retries` silent tries."""
         up = self._upload
         if up is None or now - up.last_request < self.timeout_s:
             return
@@ -150,6 +150,7 @@ class MissionServer:
                 self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, MISSION)
             return
         if msg.seq != up.next_seq:
+            up.retries = 0  # the partner is alive, only out of step: ask again
             self._request(up, now)
             return
         item = item_from_message(msg)

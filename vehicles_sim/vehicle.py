@@ -241,6 +241,7 @@ class VehicleModel:
             if not self._plan:
                 self.velocity = (0.0, 0.0, 0.0)
                 self.battery.drain(flight_power(0.0, self.rotor), remaining)
+                self._check_failsafes()
                 break
             remaining -= self._step(self._plan[0], remaining)
             self._check_failsafes()
