@@ -1,0 +1,55 @@
+"""MAVProxy as the ground station: load a WPL 110 file, list it back, switch to AUTO."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vehicles_sim.modes import CopterMode
+from vehicles_sim.swarm import Swarm, SwarmConfig
+
+MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
+
+WPL = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.000000\t1
+1\t0\t3\t22\t0\t0\t0\t0\t0.000000\t0.000000\t20.000000\t1
+2\t0\t3\t16\t2.000000\t0\t0\t0\t47.398742\t8.545594\t25.000000\t1
+3\t0\t3\t16\t0\t0\t0\t0\t47.398742\t8.547123\t25.000000\t1
+4\t0\t3\t19\t5.000000\t0\t0\t0\t47.397123\t8.547123\t30.000000\t1
+5\t0\t3\t20\t0\t0\t0\t0\t0.000000\t0.000000\t0.000000\t1
+"""
+
+
+def rows(text: str) -> list[list[float]]:
+    return [[float(field) for field in line.split("\t")] for line in text.splitlines()[1:]]
+
+
+@pytest.mark.slow
+def test_mavproxy_loads_lists_and_flies_auto(tmp_path):
+    (tmp_path / "in.txt").write_text(WPL)
+    config = SwarmConfig(vehicles=1, listen_base_port=0, offboard_base_port=None,
+                         gcs_port=None)
+    with Swarm(config) as swarm:
+        port = swarm.addresses[0][1]
+        # MAVProxy's --cmd runs before the first heartbeat: the vehicle listens and MAVProxy
+        # connects out (udpout), so the upload is not lost; `repeat` spaces the later steps.
+        subprocess.run(
+            ["timeout", "5", str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}",
+             "--target-system=1", "--target-component=1", "--no-state", "--non-interactive",
+             "--cmd=wp load in.txt; repeat add 1 wp list; repeat add 2 wp save out.txt; "
+             "repeat add 2 mode auto"],
+            cwd=tmp_path, capture_output=True, text=True, timeout=30, check=False)
+        model = swarm.vehicles[0].model
+        stored = [(item.command, item.lat, item.lon, item.z) for item in model.mission]
+        mode = model.mode
+    sent, listed = rows(WPL), rows((tmp_path / "out.txt").read_text())
+    assert len(listed) == len(sent) == len(stored)
+    for want, got, kept in zip(sent, listed, stored, strict=True):
+        assert got[:8] == want[:8] and got[11] == want[11]
+        assert got[8:10] == pytest.approx(want[8:10], abs=1e-6)
+        assert got[10] == pytest.approx(want[10], abs=1e-3)
+        assert kept[0] == want[3] and kept[1:3] == pytest.approx(want[8:10], abs=1e-7)
+    assert mode == CopterMode.AUTO
