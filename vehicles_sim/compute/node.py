@@ -1,0 +1,174 @@
+"""A vehicle's compute node: runs its stage of each assigned task on the tensors it receives.
+
+For task i the leader publishes an `AssignmentMsg` to every UAV of the pipeline and the
+input cut to the first one. The UAV at stage k runs blocks (split_points[k-1],
+split_points[k]] (Eq. 12) on the real tensors of the cut and sends the tensors crossing its
+last cut to the next UAV, or, at the last stage, to the leader's result key. Frames may
+arrive before their assignment (assignments travel at a higher priority, but on their own
+queue), so they wait for it. The model runs on a worker thread: zenoh's callback threads
+only decode and queue.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import torch
+import zenoh
+
+from policies.env.assignment import LEADER
+from policies.models import SplitModel
+from vehicles_sim.bus import keys
+from vehicles_sim.bus.assignment import AssignmentMsg, decode_assignment, encode_assignment
+from vehicles_sim.bus.codec import TensorFrame, decode_tensors, encode_tensors
+from vehicles_sim.bus.keys import Kind
+from vehicles_sim.bus.session import declare_publisher, declare_subscriber
+from vehicles_sim.bus.shm import ShmTensorEncoder
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class StageRecord:
+    """One stage this node ran: measured wall time, never the modelled one."""
+
+    task: str
+    blocks: tuple[int, int]
+    compute_wall_s: float
+
+
+class ComputeNode:
+    """Serves `swarm/<run>/vehicle/<id>/{assign,tensor}` with the given models."""
+
+    def __init__(self, session: zenoh.Session, run: str, vehicle: int,
+                 models: Mapping[str, SplitModel]):
+        self.run, self.vehicle = run, vehicle
+        self._session = session
+        self._models = models
+        self._lock = threading.Lock()
+        self._assignments: dict[str, AssignmentMsg] = {}
+        self._early: dict[str, TensorFrame] = {}
+        self._work: queue.Queue[tuple[AssignmentMsg, TensorFrame] | None] = queue.Queue()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._encoder = ShmTensorEncoder()
+        self.records: list[StageRecord] = []
+        self._worker = threading.Thread(target=self._serve, name=f"compute-{vehicle}",
+                                        daemon=True)
+        self._worker.start()
+        self._subs = [
+            declare_subscriber(session, keys.assign(run, vehicle), self._on_assign),
+            declare_subscriber(session, keys.tensor(run, vehicle), self._on_tensor),
+        ]
+
+    def _on_assign(self, sample: zenoh.Sample) -> None:
+        msg = decode_assignment(sample.payload.to_bytes())
+        if msg.model not in self._models:
+            raise ValueError(f"task {msg.task}: vehicle {self.vehicle} has no model {msg.model}")
+        if self.vehicle not in msg.uavs:
+            raise ValueError(f"task {msg.task}: vehicle {self.vehicle} is not in {msg.uavs}")
+        with self._lock:
+            frame = self._early.pop(msg.task, None)
+            if frame is None:
+                self._assignments[msg.task] = msg
+        if frame is not None:
+            self._work.put((msg, frame))
+
+    def _on_tensor(self, sample: zenoh.Sample) -> None:
+        frame = decode_tensors(sample.payload.to_bytes())
+        with self._lock:
+            msg = self._assignments.pop(frame.task, None)
+            if msg is None:
+                self._early[frame.task] = frame
+        if msg is not None:
+            self._work.put((msg, frame))
+
+    def _serve(self) -> None:
+        while (item := self._work.get()) is not None:
+            try:
+                self._run_stage(*item)
+            except Exception:
+                log.exception("vehicle %d: stage of task %s failed", self.vehicle, item[0].task)
+
+    def _run_stage(self, msg: AssignmentMsg, frame: TensorFrame) -> None:
+        start, stop = msg.blocks_of(self.vehicle)
+        stage = msg.stage_of(self.vehicle)
+        if frame.stage != stage or frame.cut != str(start):
+            raise ValueError(f"task {msg.task}: got stage {frame.stage} at cut {frame.cut}, "
+                             f"vehicle {self.vehicle} runs stage {stage} from cut {start}")
+        began = time.perf_counter()
+        out = self._models[msg.model].run(start, stop, dict(frame.tensors))
+        self.records.append(StageRecord(msg.task, (start, stop), time.perf_counter() - began))
+        nxt = msg.next_hop(self.vehicle)
+        key = keys.tensor(self.run, nxt) if nxt is not None else keys.result(self.run, LEADER)
+        kind = Kind.TENSOR if nxt is not None else Kind.RESULT
+        if key not in self._publishers:
+            self._publishers[key] = declare_publisher(self._session, key, kind)
+        self._publishers[key].put(self._encoder.encode(TensorFrame(msg.task, stage + 1,
+                                                                   str(stop), out)))
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self._work.put(None)
+        self._worker.join(5)
+
+
+class Submitter:
+    """The leader's side: the assignment to every UAV of the pipeline, then the input cut."""
+
+    def __init__(self, session: zenoh.Session):
+        self._session = session
+        self._publishers: dict[str, zenoh.Publisher] = {}
+
+    def _put(self, key: str, kind: Kind, payload: object) -> None:
+        if key not in self._publishers:
+            self._publishers[key] = declare_publisher(self._session, key, kind)
+        self._publishers[key].put(payload)
+
+    def submit(self, msg: AssignmentMsg, state: Mapping[str, torch.Tensor]) -> None:
+        payload = encode_assignment(msg)
+        for uav in msg.uavs:
+            self._put(keys.assign(msg.run, uav), Kind.ASSIGN, payload)
+        self._put(keys.tensor(msg.run, msg.uavs[0]), Kind.TENSOR,
+                  encode_tensors(TensorFrame(msg.task, 0, "0", state)))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m vehicles_sim.compute.node`: one vehicle's compute node until killed."""
+    from policies.models import build_model
+    from vehicles_sim.bus.config import peer_config
+    from vehicles_sim.bus.liveliness import declare_alive
+    from vehicles_sim.bus.session import open_session
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--run", required=True)
+    parser.add_argument("--vehicle", type=int, required=True)
+    parser.add_argument("--listen", required=True)
+    parser.add_argument("--connect", action="append", default=[])
+    parser.add_argument("--model", action="append", default=[],
+                        help="NAME:INPUT_SIZE:SEED, e.g. yolov5s:640:0")
+    args = parser.parse_args(argv)
+    models = {}
+    for spec in args.model:
+        name, size, seed = spec.split(":")
+        models[name] = build_model(name, int(size), int(seed))
+    session = open_session(peer_config(args.listen, args.connect))
+    node = ComputeNode(session, args.run, args.vehicle, models)
+    token = declare_alive(session, args.run, args.vehicle)
+    print("ready", flush=True)
+    try:
+        threading.Event().wait()
+    finally:
+        token.undeclare()
+        node.close()
+        session.close()
+
+
+if __name__ == "__main__":
+    main()
