@@ -9,8 +9,8 @@ constant that depends only on how far the pipeline got, so the best value of eac
 all the future needs. Two value channels run side by side: with the AoI term (used when the
 pipeline reaches L) and without it (an incomplete task pays tau_max instead, Eq. 21).
 
-`brute_force` enumerates every assignment and scores it with the environment's `path_terms`
-and `path_utility`; the tests check both agree.
+`brute_force` enumerates every assignment and scores it with the environment's `stage_terms`
+(looked up in the table) and `path_utility`; the tests check both agree.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import numpy as np
 from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import (
     StageTable,
-    path_terms,
     path_utility,
     stage_path,
     terminal_constant,
@@ -149,7 +148,7 @@ def brute_force(table: StageTable) -> OracleResult:
                 continue
             for cuts in itertools.combinations(range(1, n_blocks + 1), k):
                 candidate = Assignment(uavs, cuts)
-                terms = path_terms(state, stage_path(candidate))
+                terms = table.along(stage_path(candidate))
                 if not terms.feasible.all():
                     continue
                 u = path_utility(state, terms, candidate.l_completed)

@@ -190,11 +190,30 @@ class StageTable:
     def build(cls, state: DecisionState) -> StageTable:
         n, n_cuts = state.n_uavs, state.n_blocks + 1
         u, a, b, v = np.ix_(np.arange(n), np.arange(n_cuts), np.arange(n_cuts), np.arange(n))
-        return cls(state, stage_terms(state, u, a, b, v))
+        t = stage_terms(state, u, a, b, v)
+        shape = (n, n_cuts, n_cuts, n)
+        full = [
+            np.broadcast_to(x, shape)
+            for x in (t.time_s, t.energy_j, t.busy_s, t.memory_bytes, t.feasible)
+        ]
+        return cls(state, StageTerms(*full, np.broadcast_to(t.value, (2, *shape))))
 
     @property
     def feasible(self) -> NDArray[np.bool_]:
         return self.terms.feasible
+
+    def along(self, path: list[tuple[int, int, int, int]]) -> StageTerms:
+        """The terms of the stages of `path`, looked up rather than recomputed."""
+        index = tuple(np.array(x, dtype=int) for x in zip(*path, strict=True))
+        t = self.terms
+        return StageTerms(
+            t.time_s[index],
+            t.energy_j[index],
+            t.busy_s[index],
+            t.memory_bytes[index],
+            t.feasible[index],
+            t.value[(slice(None), *index)],
+        )
 
     @property
     def value(self) -> Array:

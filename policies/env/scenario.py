@@ -132,6 +132,8 @@ class Swarm:
 
     def positions(self) -> np.ndarray:
         """(N, 3) ENU positions: the leader on its leg, the followers at their offsets."""
+        if self.leg >= len(self.route):  # the route is flown: the swarm is home
+            return np.array([0.0, 0.0, self.config.altitude_m])[None, :] + self.offsets
         start = self.route[self.leg, :2]
         length = self.leg_length()
         along = (self.leg_end() - start) * (self.progress_m / length if length > 0 else 0.0)
