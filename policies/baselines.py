@@ -12,9 +12,9 @@ from collections.abc import Mapping
 import numpy as np
 
 from policies.env.assignment import LEADER, Assignment
-from policies.env.decision import StageTable, execute, terminal_constant
+from policies.env.decision import StageTable, execute
 from policies.env.swarm_env import SwarmEnv
-from policies.oracle import solve
+from policies.oracle import greedy, solve
 
 
 class _StatePolicy:
@@ -39,47 +39,11 @@ class OraclePolicy(_StatePolicy):
 
 
 class GreedyPolicy(_StatePolicy):
-    """The paper's greedy benchmark: the best choice at each step on the current state.
-
-    It builds the pipeline stage by stage: from where the data is, it takes the stage (next
-    UAV and how far it runs) after which the assignment, ended there, scores best, and goes
-    on while that improves U. No look-ahead, so it can stop early or strand the task behind a
-    stage that leaves no good continuation.
-    """
+    """The paper's greedy benchmark: the best choice at each step on the current state
+    (`policies.oracle.greedy`: the pipeline grows one stage at a time, no look-ahead)."""
 
     def choose(self) -> Assignment:
-        state = self.env.decision
-        table = StageTable.build(state)
-        g, n_blocks = table.value, state.n_blocks
-        const = np.array([terminal_constant(state, b) for b in range(n_blocks + 1)])
-        cuts = np.arange(n_blocks + 1)
-        channel = (cuts == n_blocks).astype(int)
-
-        # First stage: the leader computes (0, c], or forwards the raw data to follower v.
-        local = g[:, LEADER, 0, :, LEADER]  # [channel, c]
-        forward = g[:, LEADER, 0, 0, :][:, :, None] + g[:, :, 0, :, LEADER]  # [channel, v, c]
-        forward[:, LEADER] = local
-        first = forward[channel, :, cuts].T + const  # [v, c]
-        u, c = np.unravel_index(int(np.argmax(first)), first.shape)
-        best_u = float(first[u, c])
-        if best_u <= const[0]:
-            return Assignment()
-        uavs, ends = [int(u)], [int(c)]
-        prefix = np.zeros(2) if u == LEADER else g[:, LEADER, 0, 0, u]
-        while ends[-1] < n_blocks:
-            a, b = (ends[-2] if len(ends) > 1 else 0), ends[-1]
-            hand_on = g[:, uavs[-1], a, b, :][:, :, None] + g[:, :, b, :, LEADER]  # [ch, v, c]
-            hand_on[:, [LEADER, *uavs]] = -np.inf
-            hand_on[:, :, : b + 1] = -np.inf
-            totals = prefix[channel][None, :] + hand_on[channel, :, cuts].T + const
-            v, c = np.unravel_index(int(np.argmax(totals)), totals.shape)
-            if totals[v, c] <= best_u:
-                break
-            best_u = float(totals[v, c])
-            prefix = prefix + g[:, uavs[-1], a, b, v]
-            uavs.append(int(v))
-            ends.append(int(c))
-        return Assignment(tuple(uavs), tuple(ends))
+        return greedy(StageTable.build(self.env.decision)).assignment
 
 
 class BestSinglePolicy(_StatePolicy):

@@ -48,6 +48,7 @@ def solve(table: StageTable) -> OracleResult:
     sets = np.arange(n_sets)
     reuses = (sets[:, None] & follower_bit[None, :]) != 0  # [S, k]: follower k+1 already in S
     targets = np.where(reuses, dummy, sets[:, None] | follower_bit[None, :])
+    subsets = np.where(reuses, sets[:, None] ^ follower_bit[None, :], sets[:, None]).T
     followers = np.arange(1, n)[None, :]
     g = table.value
     const = np.array([terminal_constant(state, b) for b in range(n_blocks + 1)])
@@ -55,18 +56,17 @@ def solve(table: StageTable) -> OracleResult:
     # Last stage end b with any feasible move from (u, a): later ends cannot be reached.
     reach = table.feasible.any(axis=3)
     last_end = np.where(reach.any(axis=2), n_blocks - np.argmax(reach[:, :, ::-1], axis=2), -1)
-    # No pipeline can add more than each UAV's best stage value to what it has so far.
-    gain = np.where(np.isfinite(g), g, -np.inf).reshape(2, n, -1).max(axis=(0, 2))
-    headroom = float(np.clip(gain, 0.0, None).sum())
-    ceiling = (const[n_blocks] + headroom, const[:n_blocks].max() + headroom)
-    best = (terminal_constant(state, 0), None)  # the empty assignment
+    ceil_complete, ceil_incomplete = _ceilings(table, const)
+    seed = greedy(table)  # a good incumbent from the start lets the bound prune early
+    best: tuple[float, tuple[int, int, int, int] | None] = (seed.utility, None)
     for p in range(n_blocks):
         for u in range(n):
             first_end = p if (u == LEADER and p == 0) else p + 1
             stop = last_end[u, p] + 1
             if stop <= first_end:
                 continue
-            rows = _worth_expanding(value[:, p, :n_sets, u], follower_bit, u, ceiling, best[0])
+            ceiling = (ceil_complete[p], ceil_incomplete)
+            rows = _worth_expanding(value[:, p, :n_sets, u], subsets, u, ceiling, best[0])
             if rows.size == 0:
                 continue
             ends_at = np.arange(first_end, stop)
@@ -85,13 +85,82 @@ def solve(table: StageTable) -> OracleResult:
             at = (slice(None), slice(first_end, stop), targets[rows], followers)
             value[at] = np.maximum(value[at], moves)
     if best[1] is None:
-        return OracleResult(Assignment(), best[0])
+        return seed
     return OracleResult(_backtrack(table, value, *best[1]), best[0])
+
+
+def _ceilings(table: StageTable, const: np.ndarray) -> tuple[np.ndarray, float]:
+    """Upper bounds on U for a pipeline that holds the data at cut p, given the value so far:
+    per p when it goes on to complete, and once for any incomplete end.
+
+    With the default signs (energy and time penalised) the rest of a complete pipeline
+    still has to compute blocks p+1..L: at least that many cycles at the fastest UAV's speed
+    and the cheapest UAV's energy per cycle. The only term that can add value is u3 (a UAV
+    above the mean that spends energy evens the swarm out), bounded per UAV by its largest
+    stage energy. Other signs fall back to each UAV's best stage value.
+    """
+    state, w = table.state, table.state.weights
+    t = state.task
+    n_blocks = state.n_blocks
+    feasible = table.feasible.reshape(state.n_uavs, -1)
+    if w.delta <= 0 and w.epsilon * w.beta >= 0 and w.theta <= 0:
+        x, mean = state.u3_base()
+        e_max = np.where(feasible, table.terms.energy_j.reshape(state.n_uavs, -1), 0.0).max(1)
+        headroom = float(
+            np.sum(-w.theta * np.clip(2.0 * (x - mean) * e_max / state.battery_j, 0.0, None))
+        )
+        rest = t.cum_cycles[-1] - t.cum_cycles
+        time_lb = rest / state.compute_hz.max()
+        energy_lb = state.energy_efficiency * state.compute_hz.min() ** 2 * rest
+        complete = const[n_blocks] + headroom - w.epsilon * w.beta * time_lb + w.delta * energy_lb
+        return complete, float(const[:n_blocks].max()) + headroom
+    best_stage = np.where(feasible[None], table.value.reshape(2, state.n_uavs, -1), -np.inf)
+    headroom = float(np.clip(best_stage.max(axis=(0, 2)), 0.0, None).sum())
+    return np.full(n_blocks + 1, const[n_blocks] + headroom), float(
+        const[:n_blocks].max()
+    ) + headroom
+
+
+def greedy(table: StageTable) -> OracleResult:
+    """The paper's greedy benchmark on one decision: take the best one-stage assignment,
+    then keep handing the data on to the (next UAV, cut) that scores best once ended there,
+    while that improves U. No look-ahead: it can stop early or strand the task."""
+    state = table.state
+    g, n_blocks = table.value, state.n_blocks
+    const = np.array([terminal_constant(state, b) for b in range(n_blocks + 1)])
+    cuts = np.arange(n_blocks + 1)
+    channel = (cuts == n_blocks).astype(int)
+    # First stage: the leader computes (0, c], or forwards the raw data to follower v.
+    forward = g[:, LEADER, 0, 0, :][:, :, None] + g[:, :, 0, :, LEADER]  # [channel, v, c]
+    forward[:, LEADER] = g[:, LEADER, 0, :, LEADER]
+    first = forward[channel, :, cuts].T + const  # [v, c]
+    u, c = np.unravel_index(int(np.argmax(first)), first.shape)
+    if first[u, c] <= const[0]:
+        return OracleResult(Assignment(), float(const[0]))
+    uavs, ends = [int(u)], [int(c)]
+    prefix = np.zeros(2) if u == LEADER else g[:, LEADER, 0, 0, u]
+    best_u = float(first[u, c])
+    while ends[-1] < n_blocks:
+        a, b = (ends[-2] if len(ends) > 1 else 0), ends[-1]
+        hand_on = g[:, uavs[-1], a, b, :][:, :, None] + g[:, :, b, :, LEADER]  # [ch, v, c]
+        hand_on[:, [LEADER, *uavs]] = -np.inf
+        totals = prefix[channel][None, :] + hand_on[channel, :, cuts].T + const
+        v, c = np.unravel_index(int(np.argmax(totals)), totals.shape)
+        if totals[v, c] <= best_u:
+            break
+        best_u = float(totals[v, c])
+        prefix = prefix + g[:, uavs[-1], a, b, v]
+        uavs.append(int(v))
+        ends.append(int(c))
+    chosen = Assignment(tuple(uavs), tuple(ends))
+    return OracleResult(
+        chosen, path_utility(state, table.along(stage_path(chosen)), chosen.l_completed)
+    )
 
 
 def _worth_expanding(
     values: np.ndarray,
-    follower_bit: np.ndarray,
+    subsets: np.ndarray,
     u: int,
     ceiling: tuple[float, float],
     best: float,
@@ -99,17 +168,22 @@ def _worth_expanding(
     """Sets S worth expanding at one (cut, UAV): reachable; able, by an upper bound on what
     the rest of the pipeline adds, to beat the best assignment found so far; and not beaten
     in both channels by S minus one follower (which leaves strictly more followers for the
-    rest). Dominance is transitive down the subset chain, so the pruning is exact."""
-    sets = np.arange(values.shape[1])
+    rest). Dominance is transitive down the subset chain, so the pruning is exact.
+
+    `subsets[k, S]` is S without follower k + 1, or S itself where k + 1 is not in S.
+    """
     keep = np.isfinite(values[0])
     keep &= np.maximum(values[1] + ceiling[0], values[0] + ceiling[1]) >= best
-    for k, bit in enumerate(follower_bit):
-        if k + 1 == u:
-            continue
-        has = (sets & bit) != 0
-        sub = values[:, sets ^ bit]
-        keep &= ~(has & (sub[0] >= values[0]) & (sub[1] >= values[1]))
-    return np.flatnonzero(keep)
+    rows = np.flatnonzero(keep)
+    if rows.size < 2:
+        return rows
+    sub = subsets[:, rows]  # [k, R]
+    if u > 0:
+        sub = np.delete(sub, u - 1, axis=0)  # u holds the data: it stays in S
+    smaller = values[:, sub]  # [channel, k, R]
+    here = values[:, rows][:, None, :]
+    dominated = (sub != rows) & (smaller[0] >= here[0]) & (smaller[1] >= here[1])
+    return rows[~dominated.any(axis=0)]
 
 
 def _backtrack(

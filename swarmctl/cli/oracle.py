@@ -1,0 +1,166 @@
+"""`swarmctl bench oracle`: the exact oracle's speed, every baseline against it, env speed.
+
+Three tables: oracle time per decision for N = 5, 8, 10 and each shipped model; mean utility,
+AoI and completion rate of every baseline on seeded states of the default scenario (N = 9,
+YOLOv5s at 640); and environment steps per second at N = 10.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from swarmctl.errors import UserError
+
+MODELS = (("alexnet", 224), ("vgg16", 224), ("yolov5s", 640), ("yolov5s", 320))
+SWARM_SIZES = (5, 8, 10)
+
+
+def _env(n_uavs: int | None = None, model: tuple[str, int] | None = None):
+    from policies.env import EnvConfig, SwarmEnv
+
+    config = EnvConfig()
+    if n_uavs is not None:
+        config = replace(config, system=replace(config.system, n_uavs=n_uavs))
+    if model is not None:
+        config = replace(config, models=(model,))
+    return SwarmEnv(config)
+
+
+def oracle_timing(n_decisions: int) -> list[dict[str, Any]]:
+    """Wall time of `StageTable.build` + `solve` per decision, per swarm size and model."""
+    import numpy as np
+
+    from policies.env import StageTable
+    from policies.oracle import solve
+
+    rows = []
+    for model in MODELS:
+        for n in SWARM_SIZES:
+            env = _env(n, model)
+            times = []
+            for seed in range(n_decisions):
+                env.reset(seed=seed)
+                start = time.perf_counter()
+                solve(StageTable.build(env.decision))
+                times.append(time.perf_counter() - start)
+            ms = 1e3 * np.array(times)
+            rows.append({
+                "model": f"{model[0]}-{model[1]}", "n_uavs": n, "blocks": env.n_actions - 1,
+                "mean_ms": float(ms.mean()), "p95_ms": float(np.percentile(ms, 95)),
+                "max_ms": float(ms.max()),
+            })
+    return rows
+
+
+def baselines_vs_oracle(n_states: int) -> list[dict[str, Any]]:
+    """Each baseline's decision on the same seeded states, scored exactly."""
+    import numpy as np
+
+    from policies.baselines import BASELINES
+
+    env = _env()
+    scores: dict[str, list[tuple[float, float, bool, float]]] = {k: [] for k in BASELINES}
+    for seed in range(n_states):
+        obs, _ = env.reset(seed=seed)
+        for name, make in BASELINES.items():
+            start = time.perf_counter()
+            actions = make(env).act(obs)
+            took = time.perf_counter() - start
+            out = env.evaluate(env.decode(actions))
+            scores[name].append((out.utility, out.aoi_s, out.completed, took))
+    oracle_u = np.array([s[0] for s in scores["oracle"]])
+    rows = []
+    for name, values in scores.items():
+        u = np.array([v[0] for v in values])
+        done = np.array([v[2] for v in values])
+        aoi = np.array([v[1] for v in values])
+        rows.append({
+            "policy": name,
+            "utility": float(u.mean()),
+            "gap_to_oracle": float((oracle_u - u).mean()),
+            "completion": float(done.mean()),
+            "aoi_ms_completed": float(1e3 * aoi[done].mean()) if done.any() else None,
+            "decide_ms": float(1e3 * np.mean([v[3] for v in values])),
+        })
+    return rows
+
+
+def env_speed(n_steps: int) -> dict[str, Any]:
+    """Steps per second at N = 10 under uniform random actions (resets included)."""
+    import numpy as np
+
+    env = _env(10)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    actions = rng.integers(0, env.n_actions, size=(n_steps, 10))
+    start = time.perf_counter()
+    for i in range(n_steps):
+        if not env.agents:
+            env.reset(seed=i)
+        env.step({a: int(actions[i, k]) for k, a in enumerate(env.possible_agents)})
+    took = time.perf_counter() - start
+    return {"n_uavs": 10, "steps": n_steps, "steps_per_s": n_steps / took,
+            "us_per_step": 1e6 * took / n_steps}
+
+
+@click.command("oracle")
+@click.option("--states", type=int, default=200, show_default=True,
+              help="Seeded states the baselines are compared on.")
+@click.option("--timing", type=int, default=20, show_default=True,
+              help="Decisions timed per swarm size and model.")
+@click.option("--steps", type=int, default=5000, show_default=True,
+              help="Environment steps timed.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def oracle(states: int, timing: int, steps: int, as_json: bool) -> None:
+    """Oracle time per decision, baselines against the oracle, environment steps per second."""
+    for name, value in (("--states", states), ("--timing", timing), ("--steps", steps)):
+        if value < 1:
+            raise UserError(f"{name} must be at least 1, got {value}")
+    result = {
+        "oracle_timing": oracle_timing(timing),
+        "baselines": baselines_vs_oracle(states),
+        "env": env_speed(steps),
+        "states": states,
+    }
+    if as_json:
+        click.echo(json.dumps(result, indent=1))
+        return
+    console = Console()
+    console.print(_timing_table(result["oracle_timing"]))
+    console.print(_baseline_table(result["baselines"], states))
+    e = result["env"]
+    console.print(f"env: {e['steps_per_s']:.0f} steps/s at N = {e['n_uavs']} "
+                  f"({e['us_per_step']:.0f} µs per step)", highlight=False)
+
+
+def _timing_table(rows: list[dict[str, Any]]) -> Table:
+    table = Table(title="Oracle time per decision (table build + DP)")
+    for col in ("model", "L", "N", "mean ms", "p95 ms", "max ms"):
+        table.add_column(col, justify="left" if col == "model" else "right")
+    for r in rows:
+        table.add_row(r["model"], str(r["blocks"]), str(r["n_uavs"]), f"{r['mean_ms']:.1f}",
+                      f"{r['p95_ms']:.1f}", f"{r['max_ms']:.1f}")
+    return table
+
+
+def _baseline_table(rows: list[dict[str, Any]], states: int) -> Table:
+    table = Table(title=f"Baselines on {states} seeded states (N = 9, YOLOv5s-640)")
+    for col in ("policy", "mean U", "gap to oracle", "completed", "AoI ms (completed)",
+                "decide ms"):
+        table.add_column(col, justify="left" if col == "policy" else "right")
+    for r in rows:
+        aoi = "-" if r["aoi_ms_completed"] is None else f"{r['aoi_ms_completed']:.1f}"
+        table.add_row(r["policy"], f"{r['utility']:.3f}", f"{r['gap_to_oracle']:.3f}",
+                      f"{100 * r['completion']:.1f} %", aoi, f"{r['decide_ms']:.2f}")
+    return table
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    bench.add_command(oracle)
