@@ -1,4 +1,4 @@
-"""Local east/north/up frame around the mission origin <-> WGS84, via pymap3d (exact ellipsoid math)."""
+"""Local east/north/up frame around the mission origin <-> WGS84, via pymap3d (ellipsoid math)."""
 
 from __future__ import annotations
 
