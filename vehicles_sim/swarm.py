@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from vehicles_sim.clock import SimClock
@@ -29,6 +30,8 @@ OFFBOARD_BASE_PORT = 14540
 GCS_PORT = 14550
 LISTEN_BASE_PORT = 14580
 """Vehicle i sends to 14540+i and 14550 and listens on 14580+i, as PX4 SITL does."""
+MAX_SYSID = 250
+"""MAVLink system ids are one byte; 251-255 are left to ground stations and companions."""
 
 
 @dataclass(frozen=True)
@@ -39,7 +42,8 @@ class SwarmConfig:
     speedup: float = 1.0
     home: tuple[float, float, float] = DEFAULT_HOME
     spacing_m: float = 5.0
-    first_sysid: int = 1
+    first_index: int = 0
+    """Index of the first vehicle here: one-vehicle processes of a larger swarm set it."""
     offboard_base_port: int | None = OFFBOARD_BASE_PORT
     gcs_port: int | None = GCS_PORT
     listen_base_port: int = LISTEN_BASE_PORT
@@ -74,11 +78,14 @@ class VehicleReport:
 
 
 class Swarm:
-    """N vehicles, sysid first_sysid+i, vehicle i homed `spacing_m * i` east of `home`."""
+    """Vehicles i = first_index ... with sysid i+1, homed `spacing_m * i` east of `home`."""
 
     def __init__(self, config: SwarmConfig):
         if config.vehicles < 1:
             raise ValueError("a swarm needs at least one vehicle")
+        if config.first_index < 0 or config.first_index + config.vehicles > MAX_SYSID:
+            raise ValueError(f"system ids run from 1 to {MAX_SYSID}: at most {MAX_SYSID} vehicles")
+        Params(config.params)
         self.config = config
         self.clock = SimClock(config.speedup)
         self.vehicles: list[MavlinkVehicle] = []
@@ -125,12 +132,15 @@ class Swarm:
             return future.result(timeout=10.0)
         return [report(v.model, v.sysid) for v in self.vehicles]
 
-    async def serve(self, stop: asyncio.Event | None = None) -> None:
+    async def serve(self, stop: asyncio.Event | None = None,
+                    on_ready: Callable[[], None] | None = None) -> None:
         """Run on the current loop until `stop` is set (forever when None)."""
         self._loop = asyncio.get_running_loop()
         self._stop = stop or asyncio.Event()
         transports = await self._open(self._loop)
         self._ready.set()
+        if on_ready is not None:
+            on_ready()
         ticker = asyncio.create_task(self._tick_forever())
         try:
             await self._stop.wait()
@@ -139,6 +149,15 @@ class Swarm:
             for transport in transports:
                 transport.close()
             await asyncio.sleep(0)
+
+    def thread_cpu_s(self) -> float:
+        """CPU seconds the swarm's own loop thread has used (benchmarks read it)."""
+        if self._loop is None or self._thread is None:
+            raise RuntimeError("thread_cpu_s needs a swarm started with start()")
+        return asyncio.run_coroutine_threadsafe(self._thread_cpu(), self._loop).result(10.0)
+
+    async def _thread_cpu(self) -> float:
+        return time.thread_time()
 
     async def _reports(self) -> list[VehicleReport]:
         return [report(v.model, v.sysid) for v in self.vehicles]
@@ -154,16 +173,15 @@ class Swarm:
         cfg = self.config
         home = LocalFrame(*cfg.home)
         transports = []
-        for i in range(cfg.vehicles):
+        for i in range(cfg.first_index, cfg.first_index + cfg.vehicles):
             destinations = []
             if cfg.offboard_base_port is not None:
                 destinations.append((cfg.host, cfg.offboard_base_port + i))
             if cfg.gcs_port is not None:
                 destinations.append((cfg.host, cfg.gcs_port))
             model = VehicleModel(home.offset(cfg.spacing_m * i, 0.0), Params(cfg.params))
-            vehicle = MavlinkVehicle(cfg.first_sysid + i, model, self.clock, destinations,
-                                     cfg.faults, cfg.rates_hz, cfg.capacity,
-                                     cfg.request_timeout_s)
+            vehicle = MavlinkVehicle(i + 1, model, self.clock, destinations, cfg.faults,
+                                     cfg.rates_hz, cfg.capacity, cfg.request_timeout_s)
             port = cfg.listen_base_port + i if cfg.listen_base_port else 0
             transport, _ = await loop.create_datagram_endpoint(
                 lambda vehicle=vehicle: vehicle, local_addr=(cfg.host, port))

@@ -1,0 +1,148 @@
+"""`swarmctl sim`: run simulated MAVLink vehicles; `swarmctl bench sim`: their capacity."""
+
+from __future__ import annotations
+
+import json
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from swarmctl.errors import UserError
+
+
+@click.command("sim")
+@click.option("--vehicles", "-n", default=1, show_default=True, help="Number of vehicles N.")
+@click.option("--speedup", default=1.0, show_default=True,
+              help="Simulated seconds per wall second, 1..200.")
+@click.option("--home", default=None, help="LAT,LON[,ALT] of vehicle 0's home (PX4 SITL's).")
+@click.option("--spacing", default=5.0, show_default=True,
+              help="Metres east between neighbouring homes.")
+@click.option("--offboard-port", default=14540, show_default=True,
+              help="Vehicle i also sends to this + i (MAVSDK's udpin port); 0 = off.")
+@click.option("--gcs-port", default=14550, show_default=True,
+              help="Every vehicle sends to this ground-station port; 0 = off.")
+@click.option("--listen-port", default=14580, show_default=True,
+              help="Vehicle i listens on this + i (MAVProxy --master=udpout:...).")
+@click.option("--position-rate", default=5.0, show_default=True,
+              help="GLOBAL_POSITION_INT rate, Hz (SET_MESSAGE_INTERVAL can change it).")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Vehicle parameter, repeatable (e.g. FS_GCS_TIMEOUT=5).")
+def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboard_port: int,
+        gcs_port: int, listen_port: int, position_rate: float, params: tuple[str, ...]) -> None:
+    """Run N simulated vehicles in this process until Ctrl-C or SIGTERM."""
+    from vehicles_sim import runner
+    from vehicles_sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig
+
+    try:
+        config = SwarmConfig(
+            vehicles=vehicles, speedup=speedup,
+            home=runner.parse_home(home) if home else DEFAULT_HOME, spacing_m=spacing,
+            offboard_base_port=offboard_port or None, gcs_port=gcs_port or None,
+            listen_base_port=listen_port, params=runner.parse_params(params),
+            rates_hz=runner.position_rate(position_rate))
+        swarm = Swarm(config)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    console = Console(stderr=True)
+
+    def ready() -> None:
+        table = Table(title=f"{vehicles} simulated vehicles at {speedup:g}x (Ctrl-C stops)")
+        for column in ("sysid", "listens on", "sends to", "home lat", "home lon"):
+            table.add_column(column)
+        for vehicle in swarm.vehicles:
+            host, port = vehicle.address or ("?", 0)
+            table.add_row(str(vehicle.sysid), f"{host}:{port}",
+                          " ".join(f"{h}:{p}" for h, p in vehicle.destinations),
+                          f"{vehicle.model.frame.lat0:.7f}", f"{vehicle.model.frame.lon0:.7f}")
+        console.print(table)
+
+    try:
+        runner.run_until_signal(swarm, ready)
+    except OSError as exc:
+        raise UserError(f"cannot open a vehicle's UDP port (--listen-port {listen_port}): "
+                        f"{exc.strerror or exc}") from None
+    summary = Table(title="flown")
+    for column in ("sysid", "mode", "distance m", "energy kJ", "battery %", "failsafe"):
+        summary.add_column(column)
+    for r in swarm.reports():
+        summary.add_row(str(r.sysid), r.mode, f"{r.distance_m:.0f}", f"{r.energy_j / 1e3:.1f}",
+                        f"{r.battery_pct:.1f}", r.failsafe or "-")
+    console.print(summary)
+
+
+@click.command("sim")
+@click.option("--vehicles", "-n", default=100, show_default=True,
+              help="Vehicles in the 1x load run.")
+@click.option("--seconds", default=5.0, show_default=True, help="Length of each load run.")
+@click.option("--rate", default=10.0, show_default=True, help="Position telemetry rate, Hz.")
+@click.option("--mavsdk-vehicles", default=10, show_default=True,
+              help="Vehicles uploaded to at once through MAVSDK.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
+def bench_sim(vehicles: int, seconds: float, rate: float, mavsdk_vehicles: int,
+              as_json: bool) -> None:
+    """N vehicles at 1x with position telemetry, uploads meanwhile; MAVSDK upload times."""
+    import asyncio
+    import statistics
+
+    from vehicles_sim import simbench
+    from vehicles_sim.swarm import MAX_SYSID
+
+    if not 1 <= vehicles <= MAX_SYSID or not 1 <= mavsdk_vehicles <= MAX_SYSID:
+        raise UserError(f"--vehicles and --mavsdk-vehicles must be in 1..{MAX_SYSID}")
+    if seconds <= 0 or not 0 < rate <= 50:
+        raise UserError("--seconds must be positive and --rate in (0, 50] Hz")
+    console = Console(stderr=True)
+    with console.status(f"{vehicles} vehicles at 1x for {seconds:g} s ..."):
+        load = simbench.run_load(vehicles, seconds, rate)
+    with console.status("largest N that keeps real time ..."):
+        largest, sweep = simbench.largest_real_time(vehicles, MAX_SYSID, seconds, rate)
+    with console.status(f"MAVSDK uploads to {mavsdk_vehicles} vehicles ..."):
+        uploads = asyncio.run(simbench.mavsdk_uploads(mavsdk_vehicles))
+    result = {
+        "vehicles": load.vehicles, "rate_hz": rate, "seconds": round(load.seconds, 2),
+        "cpu_per_vehicle_pct": round(load.cpu_per_vehicle_pct, 3),
+        "cpu_total_pct": round(100 * load.cpu_s / load.seconds, 1),
+        "worst_position_delivery": round(load.worst_delivery, 3),
+        "uploads_answered": load.uploads_ok,
+        "upload_median_ms_under_load": round(load.upload_median_s * 1e3, 1),
+        "real_time": load.real_time,
+        "largest_real_time_n": largest,
+        "largest_n_capped_by_sysids": largest == MAX_SYSID,
+        "sweep": [{"vehicles": r.vehicles, "worst_position_delivery": round(r.worst_delivery, 3),
+                   "cpu_per_vehicle_pct": round(r.cpu_per_vehicle_pct, 3),
+                   "real_time": r.real_time} for r in sweep],
+        "mavsdk_vehicles": mavsdk_vehicles,
+        "mavsdk_upload_50_median_ms": round(statistics.median(uploads) * 1e3, 1),
+        "mavsdk_upload_50_max_ms": round(max(uploads) * 1e3, 1),
+    }
+    if as_json:
+        click.echo(json.dumps(result, indent=2))
+        return
+    table = Table(title="bench sim (1x, one process, one asyncio loop)")
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+    rows = [
+        (f"vehicles, {rate:g} Hz positions, {load.seconds:.1f} s", str(load.vehicles)),
+        ("CPU per vehicle (% of one core)", f"{load.cpu_per_vehicle_pct:.3f}"),
+        ("CPU, all vehicles (% of one core)", f"{result['cpu_total_pct']}"),
+        ("worst vehicle's position delivery", f"{load.worst_delivery:.1%}"),
+        ("50-item uploads answered meanwhile", f"{load.uploads_ok}/{load.vehicles}"),
+        ("median upload under load (pymavlink), ms", f"{result['upload_median_ms_under_load']}"),
+        ("keeps real time", "yes" if load.real_time else "no"),
+        ("largest N keeping real time", f"{largest}" + (" (sysid limit)"
+                                                          if largest == MAX_SYSID else "")),
+        ("  sweep N: delivery", ", ".join(f"{r.vehicles}: {r.worst_delivery:.0%}"
+                                         for r in sweep)),
+        (f"MAVSDK 50-item upload, {mavsdk_vehicles} at once, median ms",
+         f"{result['mavsdk_upload_50_median_ms']}"),
+        ("  max ms", f"{result['mavsdk_upload_50_max_ms']}"),
+    ]
+    for row in rows:
+        table.add_row(*row)
+    Console().print(table)
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    app.add_command(sim)
+    bench.add_command(bench_sim)
