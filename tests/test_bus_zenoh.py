@@ -37,7 +37,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable
 _ECHO = textwrap.dedent("""
     import sys, threading
     from vehicles_sim.bus import keys
-    from vehicles_sim.bus.codec import TensorEncoder, decode_tensors
+    from vehicles_sim.bus.codec import decode_tensors, encode_tensors
     from vehicles_sim.bus.config import peer_config
     from vehicles_sim.bus.keys import Kind
     from vehicles_sim.bus.liveliness import declare_alive
@@ -46,12 +46,10 @@ _ECHO = textwrap.dedent("""
     run, me, listen, connect = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
     session = open_session(peer_config(listen, [connect]))
     out = declare_publisher(session, keys.result(run, 0), Kind.RESULT)
-    encoder = TensorEncoder()
-
     def echo(sample):
         frame = decode_tensors(sample.payload.to_bytes())
         via = b"shm" if sample.payload.as_shm() is not None else b"net"
-        out.put(encoder.encode(frame), attachment=via)
+        out.put(encode_tensors(frame), attachment=via)
 
     sub = declare_subscriber(session, keys.tensor(run, me), echo)
     token = declare_alive(session, run, me)
@@ -61,8 +59,14 @@ _ECHO = textwrap.dedent("""
 
 
 def _spawn_vehicles(ids: list[int], connect: str) -> list[subprocess.Popen[str]]:
-    procs = [subprocess.Popen([sys.executable, "-c", _ECHO, RUN, str(me), free_tcp_endpoint(),
-                               connect], stdout=subprocess.PIPE, text=True) for me in ids]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _ECHO, RUN, str(me), free_tcp_endpoint(), connect],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for me in ids
+    ]
     for proc in procs:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
     return procs
@@ -110,8 +114,10 @@ def test_config_dicts_keep_multicast_off_and_loopback_endpoints() -> None:
     ep = free_tcp_endpoint()
     for cfg in (peer_config(ep, [free_tcp_endpoint(), ep]), client_config(ep)):
         assert cfg["scouting"]["multicast"]["enabled"] is False
-        assert all(e.startswith("tcp/127.0.0.1:") for e in cfg["listen"]["endpoints"]
-                   + cfg["connect"]["endpoints"])
+        assert all(
+            e.startswith("tcp/127.0.0.1:")
+            for e in cfg["listen"]["endpoints"] + cfg["connect"]["endpoints"]
+        )
     assert ep not in peer_config(ep, [ep])["connect"]["endpoints"]
     zcfg = to_zenoh(peer_config(ep, shm=ShmSettings(pool_bytes=32 << 20)))
     assert '"enabled":false' in zcfg.get_json("scouting/multicast")
@@ -129,14 +135,18 @@ def test_tensor_frames_cross_two_processes_bit_identical(leader: Peer, shm: bool
         got, _sub = _results(leader.session)
         pub = declare_publisher(leader.session, keys.tensor(RUN, 1), keys.Kind.TENSOR)
         g = torch.Generator().manual_seed(3)
-        frame = TensorFrame("q0-t1", 2, "after-4", {
-            "x": torch.randn(1, 64, 80, 80, generator=g),  # 1.6 MB: above the SHM threshold
-            "skip": torch.randint(0, 255, (1, 32, 40, 40), generator=g, dtype=torch.uint8),
-        })
+        frame = TensorFrame(
+            "q0-t1",
+            2,
+            "after-4",
+            {
+                "x": torch.randn(1, 64, 80, 80, generator=g),  # 1.6 MB: above the SHM threshold
+                "skip": torch.randint(0, 255, (1, 32, 40, 40), generator=g, dtype=torch.uint8),
+            },
+        )
         sent = encode_tensors(frame)
         encoder = ShmTensorEncoder()
-        answer = _send_until_answered(
-            lambda: pub.put(encoder.encode(frame) if shm else sent), got)
+        answer = _send_until_answered(lambda: pub.put(encoder.encode(frame) if shm else sent), got)
         payload = answer.payload.to_bytes()
         assert payload == sent
         if shm:  # the follower got a shared-memory buffer, not bytes over the socket
@@ -204,8 +214,11 @@ def test_callback_exceptions_are_logged_not_swallowed(
 
 def test_router_from_the_cli_carries_pub_sub_and_liveliness_between_two_clients() -> None:
     endpoint = free_tcp_endpoint()
-    router = subprocess.Popen([sys.executable, "-m", "swarmctl", "router", "--listen", endpoint],
-                              stdout=subprocess.PIPE, text=True)
+    router = subprocess.Popen(
+        [sys.executable, "-m", "swarmctl", "router", "--listen", endpoint],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert router.stdout is not None
         assert "listening on " + endpoint in router.stdout.readline()
@@ -231,7 +244,11 @@ def test_router_from_the_cli_carries_pub_sub_and_liveliness_between_two_clients(
 
 
 def test_router_refuses_a_bad_endpoint_with_exit_code_2() -> None:
-    proc = subprocess.run([sys.executable, "-m", "swarmctl", "router", "--listen", "tcp/x"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "swarmctl", "router", "--listen", "tcp/x"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert "not of the form tcp/HOST:PORT" in proc.stderr

@@ -21,7 +21,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import torch
 
 MAGIC = b"SWTF"
@@ -94,41 +93,23 @@ def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, in
     return header, out, out[-1][1] + out[-1][2]
 
 
-class TensorEncoder:
-    """Encodes frames into one reused buffer (a fresh 8 MB buffer costs its page faults).
-
-    zenoh copies a `bytearray` payload when it builds its `ZBytes`, so the buffer may be
-    reused as soon as `put` returns.
-    """
-
-    def __init__(self) -> None:
-        self._buf = bytearray()
-
-    def encode(self, frame: TensorFrame) -> bytearray:
-        header, placed, size = _layout(frame)
-        if len(self._buf) != size:
-            self._buf = bytearray(size)
-        buf = self._buf
-        buf[: _PREFIX.size] = _PREFIX.pack(MAGIC, VERSION, 0, 0, len(header))
-        end = _PREFIX.size + len(header)
-        buf[_PREFIX.size : end] = header
-        pad_to = placed[0][1]
-        buf[end:pad_to] = bytes(pad_to - end)
-        dst = np.frombuffer(buf, dtype=np.uint8)
-        for tensor, offset, nbytes in placed:
-            if nbytes:
-                # One single-threaded memcpy: torch's own copy would wake its thread pool,
-                # whose spinning threads starve zenoh's on a small machine.
-                src = tensor.detach().contiguous().reshape(-1).view(torch.uint8).numpy()
-                np.copyto(dst[offset : offset + nbytes], src)
-            buf[offset + nbytes : min(_align(offset + nbytes), size)] = bytes(
-                min(_align(offset + nbytes), size) - offset - nbytes)
-        return buf
-
-
 def encode_tensors(frame: TensorFrame) -> bytes:
-    """One frame as `bytes` (a `TensorEncoder` reuses its buffer on a hot path)."""
-    return bytes(TensorEncoder().encode(frame))
+    """One frame as `bytes`: the tensors' memory joined behind the header in one copy.
+
+    `bytes` rather than a reused `bytearray`: the binding reads a `bytes` argument in place
+    but copies a `bytearray` first (`ZBytes`, shared-memory writes), which cost more than
+    the fresh allocation (measured in-process at 1 MB: 377 us against 711 us per frame
+    into shared memory).
+    """
+    header, placed, _ = _layout(frame)
+    end = _PREFIX.size + len(header)
+    pieces: list[Any] = [_PREFIX.pack(MAGIC, VERSION, 0, 0, len(header)), header]
+    for tensor, offset, nbytes in placed:
+        pieces.append(bytes(offset - end))
+        if nbytes:
+            pieces.append(tensor.detach().contiguous().reshape(-1).view(torch.uint8).numpy())
+        end = offset + nbytes
+    return b"".join(pieces)
 
 
 def _field(header: dict[str, Any], name: str, kind: type) -> Any:

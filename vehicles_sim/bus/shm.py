@@ -1,11 +1,10 @@
 """Tensor frames written into zenoh shared memory, for peers on the same host.
 
 Python cannot hand zenoh a tensor's memory: `ZBytes` takes only bytes, bytearray, str or
-a shared-memory buffer, and copies the first three. A frame built in a reused bytearray and
-copied once into a shared-memory chunk then crosses to the other process as a reference,
-so the sender pays two copies, the same as zenoh's own path for a prebuilt `bytes`
-(into `ZBytes`, then into its transport pool). Peers on other hosts get the bytes over
-TCP; zenoh does that fallback itself.
+a shared-memory buffer, and a shared-memory chunk offers no writable view. So the frame is
+joined into `bytes` (one copy) and written into a chunk (a second), which then crosses to
+the other process as a reference instead of through the socket. Peers on other hosts get
+the bytes over TCP; zenoh does that fallback itself.
 """
 
 from __future__ import annotations
@@ -13,7 +12,7 @@ from __future__ import annotations
 import zenoh
 from zenoh import shm
 
-from vehicles_sim.bus.codec import TensorEncoder, TensorFrame
+from vehicles_sim.bus.codec import TensorFrame, encode_tensors
 from vehicles_sim.bus.config import ShmSettings
 
 
@@ -28,12 +27,11 @@ class ShmTensorEncoder:
         self._settings = settings or ShmSettings()
         self._provider = (shm.ShmProvider.default_backend(self._settings.pool_bytes)
                           if self._settings.enabled else None)
-        self._encoder = TensorEncoder()
         self.fallbacks = 0
         """Frames above the threshold that went as plain bytes because the pool was full."""
 
     def encode(self, frame: TensorFrame) -> zenoh.ZBytes:
-        buf = self._encoder.encode(frame)
+        buf = encode_tensors(frame)
         if self._provider is None or len(buf) < self._settings.threshold_bytes:
             return zenoh.ZBytes(buf)
         try:
