@@ -14,7 +14,6 @@ def two_uav_state(deadline_s: float = 0.3, free_memory: float = 1e9) -> Decision
     """Leader + one follower, a 2-block model: each block 1.5e9 cycles (0.1 s at 15 GHz),
     cuts of 8, 4 and 2 Mbit over 100 Mbit/s links (0.08, 0.04, 0.02 s)."""
     task = TaskBlocks(
-        model="toy",
         cum_cycles=np.array([0.0, 1.5e9, 3e9]),
         cum_memory=np.array([0.0, 10e6, 20e6]),
         cut_bits=np.array([8e6, 4e6, 2e6]),

@@ -30,7 +30,6 @@ Array = NDArray[np.float64]
 class TaskBlocks:
     """Per-block demands of one task: a model run on `data_bytes` of input."""
 
-    model: str
     cum_cycles: Array
     """(L+1,): cycles of blocks 1..c for cut c (c_{i,l} summed, Eq. 11)."""
     cum_memory: Array
@@ -43,8 +42,31 @@ class TaskBlocks:
         return len(self.cum_cycles) - 1
 
 
+@dataclass(frozen=True)
+class FrameDemand:
+    """A profile as arrays: per block FLOPs, weight and activation bytes for one frame, and
+    the bytes at each cut (0 = the input)."""
+
+    input_bytes: float
+    flops: Array
+    param_bytes: Array
+    activation_bytes: Array
+    cut_bytes: Array
+
+    @classmethod
+    def of(cls, profile: ModelProfile) -> FrameDemand:
+        blocks = profile.blocks
+        return cls(
+            input_bytes=float(profile.input_bytes),
+            flops=np.array([b.flops for b in blocks], dtype=float),
+            param_bytes=np.array([b.param_bytes for b in blocks], dtype=float),
+            activation_bytes=np.array([b.activation_bytes for b in blocks], dtype=float),
+            cut_bytes=np.array([profile.input_bytes] + [b.cut_bytes for b in blocks], float),
+        )
+
+
 def task_blocks(
-    profile: ModelProfile, data_bytes: float, config: SystemConfig, cycles_per_bit: float = 0.0
+    frame: FrameDemand, data_bytes: float, config: SystemConfig, cycles_per_bit: float = 0.0
 ) -> TaskBlocks:
     """Scale a per-frame profile to a task of `data_bytes` input bytes.
 
@@ -53,30 +75,16 @@ def task_blocks(
     (`compute_units="cycles_per_bit"`) the task needs `cycles_per_bit` per input bit, spread
     over the blocks in proportion to their FLOPs.
     """
-    frames = data_bytes / profile.input_bytes
-    flops, params, activations, cuts = _per_frame(profile)
+    frames = data_bytes / frame.input_bytes
     if config.compute_units == "cycles_per_bit":
-        cycles = cycles_per_bit * 8.0 * data_bytes * flops / flops.sum()
+        cycles = cycles_per_bit * 8.0 * data_bytes * frame.flops / frame.flops.sum()
     else:
-        cycles = flops * config.cycles_per_flop * frames
-    memory = params + activations * frames
+        cycles = frame.flops * config.cycles_per_flop * frames
+    memory = frame.param_bytes + frame.activation_bytes * frames
     return TaskBlocks(
-        model=profile.model,
         cum_cycles=np.concatenate([[0.0], np.cumsum(cycles)]),
         cum_memory=np.concatenate([[0.0], np.cumsum(memory)]),
-        cut_bits=8.0 * cuts * frames,
-    )
-
-
-@functools.lru_cache(maxsize=16)
-def _per_frame(profile: ModelProfile) -> tuple[Array, Array, Array, Array]:
-    """FLOPs, weight bytes, activation bytes per block and bytes at each cut (0 = input)."""
-    blocks = profile.blocks
-    return (
-        np.array([b.flops for b in blocks], dtype=float),
-        np.array([b.param_bytes for b in blocks], dtype=float),
-        np.array([b.activation_bytes for b in blocks], dtype=float),
-        np.array([profile.input_bytes] + [b.cut_bytes for b in blocks], dtype=float),
+        cut_bits=8.0 * frame.cut_bytes * frames,
     )
 
 
@@ -116,6 +124,10 @@ class DecisionState:
 
     def u3_base(self) -> tuple[Array, float]:
         """Remaining-energy fractions before the decision and their mean (u3's reference)."""
+        return self._u3_base
+
+    @functools.cached_property
+    def _u3_base(self) -> tuple[Array, float]:
         x = self.energy_left_j / self.battery_j
         return x, float(np.mean(x))
 

@@ -9,13 +9,14 @@ swarm flies home and the episode ends.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from policies import system_model as sm
-from policies.env.decision import DecisionState, Outcome, task_blocks
+from policies.env.decision import DecisionState, FrameDemand, Outcome, task_blocks
 from policies.profile import ModelProfile, load_profile
 from policies.system_model import SystemConfig, UtilityWeights
 
@@ -85,9 +86,11 @@ class Swarm:
     decision: DecisionState = field(init=False)
     kappa: int = 0
     data_bytes: float = 0.0
+    frames: tuple[FrameDemand, ...] = field(init=False)
 
     def __post_init__(self) -> None:
         c, s, rng = self.config, self.config.system, self.rng
+        self.frames = tuple(FrameDemand.of(p) for p in self.profiles)
         n = s.n_uavs
         radius = rng.uniform(*c.formation_radius_m, size=n)
         angle = rng.uniform(0.0, 2.0 * np.pi, size=n)
@@ -128,7 +131,8 @@ class Swarm:
         return self.route[self.leg + 1, :2] if self.leg + 1 < len(self.route) else np.zeros(2)
 
     def leg_length(self) -> float:
-        return float(np.linalg.norm(self.leg_end() - self.route[self.leg, :2]))
+        east, north = self.leg_end() - self.route[self.leg, :2]
+        return math.hypot(east, north)
 
     def positions(self) -> np.ndarray:
         """(N, 3) ENU positions: the leader on its leg, the followers at their offsets."""
@@ -144,7 +148,6 @@ class Swarm:
         """Issue the cycle's task and freeze the decision state it is made in."""
         c, s, rng = self.config, self.config.system, self.rng
         self.kappa = int(rng.integers(len(self.profiles)))
-        profile = self.profiles[self.kappa]
         self.data_bytes = (
             max(float(self.route[self.leg, 2]), 0.5)
             * c.task_bytes_per_gb
@@ -155,7 +158,7 @@ class Swarm:
         home = sm.distance(self.positions()[:, :2], np.zeros(2))
         free = self.memory_bytes * (1.0 - self.memory_in_use) - self.held_bytes
         self.decision = DecisionState(
-            task=task_blocks(profile, self.data_bytes, s, cycles_per_bit),
+            task=task_blocks(self.frames[self.kappa], self.data_bytes, s, cycles_per_bit),
             deadline_s=float(rng.uniform(*s.deadline_s)),
             compute_hz=self.compute_hz,
             backlog_s=self.backlog_s.copy(),

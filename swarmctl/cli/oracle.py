@@ -2,7 +2,8 @@
 
 Three tables: oracle time per decision for N = 5, 8, 10 and each shipped model; mean utility,
 AoI and completion rate of every baseline on seeded states of the default scenario (N = 9,
-YOLOv5s at 640); and environment steps per second at N = 10.
+YOLOv5s at 640); and environment steps per second at N = 10. Times are wall clock and, since
+the machines are shared, this process's CPU time beside it.
 """
 
 from __future__ import annotations
@@ -44,18 +45,25 @@ def oracle_timing(n_decisions: int) -> list[dict[str, Any]]:
     for model in MODELS:
         for n in SWARM_SIZES:
             env = _env(n, model)
-            times = []
+            times, cpu = [], []
             for seed in range(n_decisions):
                 env.reset(seed=seed)
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 solve(StageTable.build(env.decision))
                 times.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - start_cpu)
             ms = 1e3 * np.array(times)
-            rows.append({
-                "model": f"{model[0]}-{model[1]}", "n_uavs": n, "blocks": env.n_actions - 1,
-                "mean_ms": float(ms.mean()), "p95_ms": float(np.percentile(ms, 95)),
-                "max_ms": float(ms.max()),
-            })
+            rows.append(
+                {
+                    "model": f"{model[0]}-{model[1]}",
+                    "n_uavs": n,
+                    "blocks": env.n_actions - 1,
+                    "mean_ms": float(ms.mean()),
+                    "p95_ms": float(np.percentile(ms, 95)),
+                    "max_ms": float(ms.max()),
+                    "cpu_mean_ms": float(1e3 * np.mean(cpu)),
+                }
+            )
     return rows
 
 
@@ -81,14 +89,16 @@ def baselines_vs_oracle(n_states: int) -> list[dict[str, Any]]:
         u = np.array([v[0] for v in values])
         done = np.array([v[2] for v in values])
         aoi = np.array([v[1] for v in values])
-        rows.append({
-            "policy": name,
-            "utility": float(u.mean()),
-            "gap_to_oracle": float((oracle_u - u).mean()),
-            "completion": float(done.mean()),
-            "aoi_ms_completed": float(1e3 * aoi[done].mean()) if done.any() else None,
-            "decide_ms": float(1e3 * np.mean([v[3] for v in values])),
-        })
+        rows.append(
+            {
+                "policy": name,
+                "utility": float(u.mean()),
+                "gap_to_oracle": float((oracle_u - u).mean()),
+                "completion": float(done.mean()),
+                "aoi_ms_completed": float(1e3 * aoi[done].mean()) if done.any() else None,
+                "decide_ms": float(1e3 * np.mean([v[3] for v in values])),
+            }
+        )
     return rows
 
 
@@ -100,23 +110,37 @@ def env_speed(n_steps: int) -> dict[str, Any]:
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     actions = rng.integers(0, env.n_actions, size=(n_steps, 10))
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     for i in range(n_steps):
         if not env.agents:
             env.reset(seed=i)
         env.step({a: int(actions[i, k]) for k, a in enumerate(env.possible_agents)})
-    took = time.perf_counter() - start
-    return {"n_uavs": 10, "steps": n_steps, "steps_per_s": n_steps / took,
-            "us_per_step": 1e6 * took / n_steps}
+    took, took_cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    return {
+        "n_uavs": 10,
+        "steps": n_steps,
+        "steps_per_s": n_steps / took,
+        "us_per_step": 1e6 * took / n_steps,
+        "cpu_us_per_step": 1e6 * took_cpu / n_steps,
+    }
 
 
 @click.command("oracle")
-@click.option("--states", type=int, default=200, show_default=True,
-              help="Seeded states the baselines are compared on.")
-@click.option("--timing", type=int, default=20, show_default=True,
-              help="Decisions timed per swarm size and model.")
-@click.option("--steps", type=int, default=5000, show_default=True,
-              help="Environment steps timed.")
+@click.option(
+    "--states",
+    type=int,
+    default=200,
+    show_default=True,
+    help="Seeded states the baselines are compared on.",
+)
+@click.option(
+    "--timing",
+    type=int,
+    default=20,
+    show_default=True,
+    help="Decisions timed per swarm size and model.",
+)
+@click.option("--steps", type=int, default=5000, show_default=True, help="Environment steps timed.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def oracle(states: int, timing: int, steps: int, as_json: bool) -> None:
     """Oracle time per decision, baselines against the oracle, environment steps per second."""
@@ -136,29 +160,51 @@ def oracle(states: int, timing: int, steps: int, as_json: bool) -> None:
     console.print(_timing_table(result["oracle_timing"]))
     console.print(_baseline_table(result["baselines"], states))
     e = result["env"]
-    console.print(f"env: {e['steps_per_s']:.0f} steps/s at N = {e['n_uavs']} "
-                  f"({e['us_per_step']:.0f} µs per step)", highlight=False)
+    console.print(
+        f"env: {e['steps_per_s']:.0f} steps/s at N = {e['n_uavs']} "
+        f"({e['us_per_step']:.0f} µs per step wall, {e['cpu_us_per_step']:.0f} µs CPU)",
+        highlight=False,
+    )
 
 
 def _timing_table(rows: list[dict[str, Any]]) -> Table:
     table = Table(title="Oracle time per decision (table build + DP)")
-    for col in ("model", "L", "N", "mean ms", "p95 ms", "max ms"):
+    for col in ("model", "L", "N", "mean ms", "p95 ms", "max ms", "CPU mean ms"):
         table.add_column(col, justify="left" if col == "model" else "right")
     for r in rows:
-        table.add_row(r["model"], str(r["blocks"]), str(r["n_uavs"]), f"{r['mean_ms']:.1f}",
-                      f"{r['p95_ms']:.1f}", f"{r['max_ms']:.1f}")
+        table.add_row(
+            r["model"],
+            str(r["blocks"]),
+            str(r["n_uavs"]),
+            f"{r['mean_ms']:.1f}",
+            f"{r['p95_ms']:.1f}",
+            f"{r['max_ms']:.1f}",
+            f"{r['cpu_mean_ms']:.1f}",
+        )
     return table
 
 
 def _baseline_table(rows: list[dict[str, Any]], states: int) -> Table:
     table = Table(title=f"Baselines on {states} seeded states (N = 9, YOLOv5s-640)")
-    for col in ("policy", "mean U", "gap to oracle", "completed", "AoI ms (completed)",
-                "decide ms"):
+    for col in (
+        "policy",
+        "mean U",
+        "gap to oracle",
+        "completed",
+        "AoI ms (completed)",
+        "decide ms",
+    ):
         table.add_column(col, justify="left" if col == "policy" else "right")
     for r in rows:
         aoi = "-" if r["aoi_ms_completed"] is None else f"{r['aoi_ms_completed']:.1f}"
-        table.add_row(r["policy"], f"{r['utility']:.3f}", f"{r['gap_to_oracle']:.3f}",
-                      f"{100 * r['completion']:.1f} %", aoi, f"{r['decide_ms']:.2f}")
+        table.add_row(
+            r["policy"],
+            f"{r['utility']:.3f}",
+            f"{r['gap_to_oracle']:.3f}",
+            f"{100 * r['completion']:.1f} %",
+            aoi,
+            f"{r['decide_ms']:.2f}",
+        )
     return table
 
 

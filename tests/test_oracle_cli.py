@@ -1,0 +1,30 @@
+"""`swarmctl bench oracle` end to end, on a tiny budget."""
+
+from __future__ import annotations
+
+import json
+
+from swarmctl.cli import main
+
+
+def test_bench_oracle_json(capsys) -> None:
+    assert (
+        main(["bench", "oracle", "--states", "3", "--timing", "1", "--steps", "50", "--json"]) == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    timing = result["oracle_timing"]
+    assert {(r["model"], r["n_uavs"]) for r in timing} == {
+        (m, n)
+        for m in ("alexnet-224", "vgg16-224", "yolov5s-640", "yolov5s-320")
+        for n in (5, 8, 10)
+    }
+    by_name = {r["policy"]: r for r in result["baselines"]}
+    assert set(by_name) == {"oracle", "greedy", "best-single", "leader-only", "random"}
+    assert by_name["oracle"]["gap_to_oracle"] == 0.0
+    assert all(r["gap_to_oracle"] >= 0.0 for r in by_name.values())
+    assert result["env"]["steps"] == 50 and result["env"]["steps_per_s"] > 0
+
+
+def test_bench_oracle_rejects_bad_counts(capsys) -> None:
+    assert main(["bench", "oracle", "--states", "0"]) == 2
+    assert "--states must be at least 1" in capsys.readouterr().err
