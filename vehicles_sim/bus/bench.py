@@ -129,19 +129,16 @@ def measure_zenoh(sizes: list[int], rounds: int, round_bytes: int, pings: int) -
     The encodings' rounds alternate against one receiver, so a load spike from other
     processes on the machine hits both alike; each row reports the median round.
     """
-    import zenoh
-
-    from vehicles_sim.bus.session import open_session
+    from vehicles_sim.bus.keys import Kind
+    from vehicles_sim.bus.session import open_session, qos_options
 
     listen, peer = free_tcp_endpoint(), free_tcp_endpoint()
     session = open_session(peer_config(listen))
     proc = _spawn("zenoh", peer, listen)
     rows = []
     try:
-        pubs = {enc: session.declare_publisher(
-            f"{DATA_KEY}/{enc}", reliability=zenoh.Reliability.RELIABLE,
-            congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.DATA)
-            for enc in LABELS}
+        pubs = {enc: session.declare_publisher(f"{DATA_KEY}/{enc}", **qos_options(Kind.TENSOR))
+                for enc in LABELS}
         acks = session.declare_subscriber(ACK_KEY)
         _await_receiver(pubs["raw"], acks)
 

@@ -66,8 +66,8 @@ def _align(n: int) -> int:
     return (n + ALIGN - 1) // ALIGN * ALIGN
 
 
-def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, int]], int]:
-    """The header bytes, each tensor with its offset and size, and the frame's total size."""
+def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, int]]]:
+    """The header bytes and each tensor with its offset and size."""
     if not frame.tensors:
         raise CodecError("a tensor frame needs at least one tensor")
     specs, placed = [], []
@@ -78,8 +78,8 @@ def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, in
         specs.append({"name": name, "dtype": _DTYPE_NAMES[tensor.dtype],
                       "shape": list(tensor.shape), "nbytes": nbytes})
         placed.append((tensor, nbytes))
-    # Offsets depend on the header's length, which depends on the offsets' digits: place
-    # the data after a header padded to a fixed upper bound of its final length.
+    # Offsets depend on the header's length, which depends on the offsets' digits: the data
+    # starts after the header as it would be with 13-digit offsets, an upper bound.
     draft = {"task": frame.task, "stage": frame.stage, "cut": frame.cut, "tensors": specs}
     for spec in specs:
         spec["offset"] = 1 << 40
@@ -89,8 +89,7 @@ def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, in
         spec["offset"] = offset
         out.append((tensor, offset, nbytes))
         offset = _align(offset + nbytes)
-    header = json.dumps(draft, separators=(",", ":")).encode()
-    return header, out, out[-1][1] + out[-1][2]
+    return json.dumps(draft, separators=(",", ":")).encode(), out
 
 
 def encode_tensors(frame: TensorFrame) -> bytes:
@@ -101,7 +100,7 @@ def encode_tensors(frame: TensorFrame) -> bytes:
     the fresh allocation (measured in-process at 1 MB: 377 us against 711 us per frame
     into shared memory).
     """
-    header, placed, _ = _layout(frame)
+    header, placed = _layout(frame)
     end = _PREFIX.size + len(header)
     pieces: list[Any] = [_PREFIX.pack(MAGIC, VERSION, 0, 0, len(header)), header]
     for tensor, offset, nbytes in placed:
