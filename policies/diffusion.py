@@ -1,0 +1,122 @@
+"""The conditional diffusion model whose reverse process is GDM-MADDPG's actor (Eqs. 26-29).
+
+Schedule: the variance-preserving (VP) beta schedule of a discretised VP-SDE, as Diffusion-QL
+(Wang et al., 2023) uses for few steps:
+    alpha_t = exp(-beta_min / T - (beta_max - beta_min) (2t - 1) / (2 T^2)), beta_t = 1 - alpha_t.
+Its product alpha_bar_T = exp(-(beta_min + beta_max) / 2) does not depend on T, so x_T is
+(almost) pure noise whether T is 1 or 10; the linear DDPM schedule (1e-4 .. 0.02) is designed for
+T ~ 1000 and leaves x_T mostly signal when T = 5.
+
+Reverse step (Eqs. 27-28, with Sigma = beta_t I as the paper fixes it):
+    x_{t-1} = (x_t - beta_t / sqrt(1 - alpha_bar_t) * eps_theta(x_t, g, t)) / sqrt(alpha_t)
+              + sqrt(beta_t) * z,   z ~ N(0, I), and z = 0 on the last step (t = 1).
+The condition g is the agent's observation (Eq. 30). Everything is differentiable, so the critic's
+gradient reaches eps_theta through all T steps. x_0 is not clipped: it is a vector of action
+scores (logits), not a bounded continuous action as in Diffusion-QL, and clipping would zero the
+gradient of every clipped entry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """beta_t, alpha_t = 1 - beta_t and alpha_bar_t = prod_{s <= t} alpha_s for t = 1..T.
+
+    Index k of each tensor holds step t = k + 1.
+    """
+
+    betas: Tensor
+    alphas: Tensor
+    alpha_bars: Tensor
+
+    @property
+    def steps(self) -> int:
+        return int(self.betas.shape[0])
+
+
+def vp_schedule(steps: int, beta_min: float = 0.1, beta_max: float = 10.0) -> Schedule:
+    """The variance-preserving schedule described in the module docstring."""
+    if steps < 1:
+        raise ValueError(f"diffusion steps must be >= 1, got {steps}")
+    t = torch.arange(1, steps + 1, dtype=torch.float64)
+    alphas = torch.exp(-beta_min / steps - 0.5 * (beta_max - beta_min) * (2 * t - 1) / steps**2)
+    betas = 1.0 - alphas
+    return Schedule(betas=betas.float(), alphas=alphas.float(),
+                    alpha_bars=torch.cumprod(alphas, 0).float())
+
+
+def timestep_embedding(t: Tensor, dim: int) -> Tensor:
+    """Sinusoidal embedding of the step t (Vaswani et al.), shape (len(t), dim)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float32) / half)
+    angles = t.float()[:, None] * freqs[None, :]
+    return torch.cat([angles.sin(), angles.cos()], dim=1)
+
+
+class EpsilonNet(nn.Module):
+    """eps_theta(x_t, g, t): predicts the noise in x_t given the observation g and the step t.
+
+    Hidden layers follow the paper's actor (256, 256, action dim); the step enters through a
+    sinusoidal embedding passed through a small MLP, as in DDPM.
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden: int = 256, t_dim: int = 16):
+        super().__init__()
+        self.t_dim = t_dim
+        self.t_mlp = nn.Sequential(nn.Linear(t_dim, 2 * t_dim), nn.Mish(),
+                                   nn.Linear(2 * t_dim, t_dim))
+        self.net = nn.Sequential(
+            nn.Linear(action_dim + obs_dim + t_dim, hidden), nn.Mish(),
+            nn.Linear(hidden, hidden), nn.Mish(),
+            nn.Linear(hidden, action_dim),
+        )
+
+    def forward(self, x_t: Tensor, obs: Tensor, t: Tensor) -> Tensor:
+        emb = self.t_mlp(timestep_embedding(t, self.t_dim))
+        return self.net(torch.cat([x_t, obs, emb], dim=1))
+
+
+class Diffusion(nn.Module):
+    """A conditional DDPM over R^action_dim: reverse sampling (Eqs. 26-28) and Eq. 29's loss."""
+
+    def __init__(self, obs_dim: int, action_dim: int, steps: int = 5, hidden: int = 256):
+        super().__init__()
+        self.action_dim = action_dim
+        self.eps_net = EpsilonNet(obs_dim, action_dim, hidden)
+        schedule = vp_schedule(steps)
+        self.register_buffer("betas", schedule.betas)
+        self.register_buffer("alphas", schedule.alphas)
+        self.register_buffer("alpha_bars", schedule.alpha_bars)
+
+    @property
+    def steps(self) -> int:
+        return int(self.betas.shape[0])
+
+    def sample(self, obs: Tensor, x_T: Tensor | None = None) -> Tensor:
+        """x_0 from x_T ~ N(0, I) in T reverse steps, conditioned on `obs` (B, obs_dim)."""
+        batch = obs.shape[0]
+        x = torch.randn(batch, self.action_dim) if x_T is None else x_T
+        for k in reversed(range(self.steps)):
+            t = torch.full((batch,), k + 1, dtype=torch.long)
+            eps = self.eps_net(x, obs, t)
+            beta, alpha, alpha_bar = self.betas[k], self.alphas[k], self.alpha_bars[k]
+            x = (x - beta / torch.sqrt(1.0 - alpha_bar) * eps) / torch.sqrt(alpha)
+            if k > 0:
+                x = x + torch.sqrt(beta) * torch.randn_like(x)
+        return x
+
+    def denoising_loss(self, x_0: Tensor, obs: Tensor) -> Tensor:
+        """Eq. 29: E ||eps - eps_theta(sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps, g, t)||^2."""
+        batch = x_0.shape[0]
+        k = torch.randint(0, self.steps, (batch,))
+        eps = torch.randn_like(x_0)
+        alpha_bar = self.alpha_bars[k][:, None]
+        x_t = torch.sqrt(alpha_bar) * x_0 + torch.sqrt(1.0 - alpha_bar) * eps
+        return ((eps - self.eps_net(x_t, obs, k + 1)) ** 2).mean()

@@ -1,0 +1,208 @@
+"""MADDPG with a diffusion (GDM-MADDPG) or MLP actor: the learner of Algorithm 2.
+
+Centralised training, decentralised execution. The critic of agent n sees every agent's
+observation and the other agents' actions, and outputs one value per discrete action of agent n:
+Q_n(O, a_-n, .) in R^A, so Q_n(O, A) is the entry at a_n. Scoring all of an agent's choices at
+once is what makes the actor's objective, E_{a_n ~ softmax(x_0)} Q_n(O, a_-n, a_n), exact and
+differentiable for discrete actions (no Gumbel relaxation). The N critics share one network
+(3 x 256, Section 7.1) with the agent's one-hot index as input. The actor is shared too
+(parameter sharing): its input is the agent's own observation plus the same one-hot, so one
+network learns every agent's role from N times the data. Target copies follow by soft updates.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+
+from policies.actors import ActorKind, make_actor
+from policies.replay import Batch
+
+
+@dataclass
+class MADDPGConfig:
+    """Hyper-parameters; defaults are the paper's (Section 7.1) where it gives them."""
+
+    actor: ActorKind = "diffusion"
+    """'diffusion' = GDM-MADDPG (reverse chain as the actor); 'mlp' = plain MADDPG."""
+    diffusion_steps: int = 5
+    """T, the number of denoising steps of the diffusion actor."""
+    hidden: int = 256
+    """Width of the actor's two hidden layers and the critic's three (Section 7.1)."""
+    lr_actor: float = 1e-3
+    """Adam learning rate of the actor (Section 7.1: 1e-3)."""
+    lr_critic: float = 1e-3
+    """Adam learning rate of the critic (Section 7.1: 1e-3)."""
+    batch_size: int = 512
+    """Mini-batch b sampled from the buffer per update (Section 7.1: 512)."""
+    gamma: float = 0.9
+    """Discount factor gamma_m (Section 7.1: 0.9)."""
+    tau: float = 0.01
+    """Soft-update rate of the target networks: theta' <- tau theta + (1 - tau) theta'."""
+    eps0: float = 0.9
+    """Initial exploration probability epsilon_0 (Section 7.1: 0.9)."""
+    eps_decay: float = 1e-4
+    """beta: epsilon_k = max(eps_min, eps0 * exp(-beta * k)) after k environment steps."""
+    eps_min: float = 0.02
+    """Floor of the exploration probability."""
+    buffer_size: int = 100_000
+    """Capacity of the replay ring buffer, in joint transitions."""
+    learning_starts: int = 512
+    """Environment steps collected before the first update."""
+    update_every: int = 1
+    """Environment steps between two updates."""
+    entropy_weight: float = 0.2
+    """alpha: the actor maximises E_pi[Q] / std(Q) + alpha H(pi); keeps softmax(x_0) from
+    saturating on a wrong action before the critic is right (its gradient would vanish)."""
+    denoise_weight: float = 0.0
+    """Weight of Eq. 29's denoising loss on the batch's best actions (diffusion actor only)."""
+    denoise_quantile: float = 0.8
+    """Transitions whose reward is above this quantile of the batch count as 'good' for Eq. 29."""
+    grad_clip: float = 10.0
+    """Max gradient norm of actor and critic updates."""
+
+
+def epsilon(config: MADDPGConfig, step: int) -> float:
+    """Exploration probability after `step` environment steps (Section 7.1)."""
+    return max(config.eps_min, config.eps0 * math.exp(-config.eps_decay * step))
+
+
+class CentralCritic(nn.Module):
+    """Q_n(O, a_-n, .): all observations, the other agents' one-hot actions and n's one-hot
+    index in; agent n's A action values out. obs (B, N, D), actions (B, N, A), agent (B,)."""
+
+    def __init__(self, n_agents: int, obs_dim: int, n_actions: int, hidden: int = 256):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(n_agents * (obs_dim + n_actions + 1), hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.ReLU(),
+            nn.Linear(hidden, n_actions),
+        )
+
+    def forward(self, obs: Tensor, actions: Tensor, agent: Tensor) -> Tensor:
+        own = F.one_hot(agent, obs.shape[1]).to(obs.dtype)
+        others = actions * (1.0 - own)[:, :, None]
+        return self.net(torch.cat([obs.flatten(1), others.flatten(1), own], dim=1))
+
+
+def with_agent_ids(obs: Tensor) -> Tensor:
+    """Append a one-hot of each agent's index: (..., N, D) -> (..., N, D + N)."""
+    n = obs.shape[-2]
+    ids = torch.eye(n, dtype=obs.dtype).expand(*obs.shape[:-2], n, n)
+    return torch.cat([obs, ids], dim=-1)
+
+
+class MADDPG:
+    """Actor, critic, their targets and optimisers, and one update step of Algorithm 2."""
+
+    def __init__(self, n_agents: int, obs_dim: int, n_actions: int, config: MADDPGConfig):
+        self.n_agents, self.obs_dim, self.n_actions = n_agents, obs_dim, n_actions
+        self.config = config
+        self.actor = make_actor(config.actor, obs_dim + n_agents, n_actions,
+                                hidden=config.hidden, steps=config.diffusion_steps)
+        self.critic = CentralCritic(n_agents, obs_dim, n_actions, config.hidden)
+        self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
+        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, explore_eps: float, rng: np.random.Generator) -> np.ndarray:
+        """Every agent's action for one step; obs (N, obs_dim). Epsilon-greedy per agent."""
+        scores = self.actor(with_agent_ids(torch.as_tensor(obs)))
+        actions = scores.argmax(dim=-1).numpy()
+        explore = rng.random(self.n_agents) < explore_eps
+        random_actions = rng.integers(0, self.n_actions, size=self.n_agents)
+        return np.where(explore, random_actions, actions)
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """Critic regression to the target value, then the actor ascends Q (Algorithm 2).
+
+        The critic and actor are shared, so each sampled transition trains them for one agent
+        n drawn at random: an unbiased estimate of the sum over agents at 1/N of the cost.
+        """
+        cfg = self.config
+        obs = torch.as_tensor(batch.obs)
+        next_obs = torch.as_tensor(batch.next_obs)
+        taken = torch.as_tensor(batch.actions)
+        actions = F.one_hot(taken, self.n_actions).float()
+        rows = torch.arange(obs.shape[0])
+        agent = torch.randint(0, self.n_agents, (obs.shape[0],))
+        reward = torch.as_tensor(batch.rewards)[rows, agent]
+        not_done = 1.0 - torch.as_tensor(batch.dones)
+
+        with torch.no_grad():
+            next_taken = self.target_actor(with_agent_ids(next_obs).flatten(0, 1)).argmax(-1)
+            next_taken = next_taken.view_as(taken)
+            next_actions = F.one_hot(next_taken, self.n_actions).float()
+            next_q = self.target_critic(next_obs, next_actions, agent)
+            next_q = next_q.gather(1, next_taken[rows, agent][:, None]).squeeze(1)
+            target = reward + cfg.gamma * not_done * next_q
+        q_all = self.critic(obs, actions, agent)
+        q = q_all.gather(1, taken[rows, agent][:, None]).squeeze(1)
+        critic_loss = F.mse_loss(q, target)
+        self.critic_opt.zero_grad()
+        critic_loss.backward()
+        nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.grad_clip)
+        self.critic_opt.step()
+
+        actor_obs = with_agent_ids(obs)[rows, agent]
+        log_probs = F.log_softmax(self.actor(actor_obs), dim=-1)
+        probs = log_probs.exp()
+        q_all = q_all.detach()
+        expected_q = (probs * q_all).sum(-1).mean() / (q_all.std() + 1e-6)
+        entropy = -(probs * log_probs).sum(-1).mean()
+        actor_loss = -expected_q - cfg.entropy_weight * entropy
+        denoise_loss = self._denoise_loss(actor_obs, actions[rows, agent], reward)
+        self.actor_opt.zero_grad()
+        (actor_loss + cfg.denoise_weight * denoise_loss).backward()
+        nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
+        self.actor_opt.step()
+
+        soft_update(self.target_critic, self.critic, cfg.tau)
+        soft_update(self.target_actor, self.actor, cfg.tau)
+        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
+                "denoise_loss": denoise_loss.item()}
+
+    def _denoise_loss(self, actor_obs: Tensor, actions: Tensor, rewards: Tensor) -> Tensor:
+        """Eq. 29 on the batch's good actions (reward above a quantile), x_0 = 2 one_hot - 1."""
+        if self.config.denoise_weight <= 0 or self.config.actor != "diffusion":
+            return torch.zeros(())
+        good = rewards >= torch.quantile(rewards, self.config.denoise_quantile)
+        diffusion = self.actor.diffusion  # type: ignore[union-attr]
+        return diffusion.denoising_loss(2.0 * actions[good] - 1.0, actor_obs[good])
+
+    def modules(self) -> dict[str, nn.Module]:
+        return {"actor": self.actor, "critic": self.critic, "target_actor": self.target_actor,
+                "target_critic": self.target_critic}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"actor_opt": self.actor_opt, "critic_opt": self.critic_opt}
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    for t, s in zip(target.parameters(), source.parameters(), strict=True):
+        t.lerp_(s, tau)
+
+
+class ActorPolicy:
+    """A trained actor as a `Policy`: `act(observations) -> actions`, greedy (no exploration)."""
+
+    def __init__(self, actor: nn.Module, agents: Sequence[str]):
+        self.actor = actor.eval()
+        self.agents = list(agents)
+
+    @torch.no_grad()
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, int]:
+        obs = np.stack([np.asarray(observations[a], np.float32) for a in self.agents])
+        scores = self.actor(with_agent_ids(torch.as_tensor(obs)))
+        return {a: int(c) for a, c in zip(self.agents, scores.argmax(-1).tolist(), strict=True)}

@@ -1,0 +1,232 @@
+"""The training loop of Algorithm 2 over any PettingZoo ParallelEnv with Box/Discrete spaces.
+
+One run: reset, let every agent act (epsilon-greedy on its actor), store the joint transition,
+update critic then actor from a sampled mini-batch, soft-update the targets; one CSV row per
+episode; a resumable checkpoint every few episodes and at the end. A seeded run is reproducible
+to the last digit on one machine: torch and numpy are seeded, torch runs deterministic kernels on
+a fixed number of threads, and episode e resets the environment with seed `seed * 100003 + e`.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from policies.checkpoint import (
+    TRAIN_META,
+    PolicyMeta,
+    load_training,
+    save_policy,
+    save_training,
+)
+from policies.maddpg import MADDPG, MADDPGConfig, epsilon
+from policies.replay import ReplayBuffer
+
+LOG_NAME = "episodes.csv"
+LOG_FIELDS = ("episode", "steps", "reward", "utility", "epsilon", "update_ms", "critic_loss",
+              "actor_loss", "wall_s")
+
+EnvFactory = Callable[[], Any]
+"""Builds a fresh ParallelEnv; called once per run (in the run's own process)."""
+
+
+@dataclass(frozen=True)
+class EpisodeLog:
+    episode: int
+    steps: int
+    reward: float
+    """Sum over the episode's steps of the agents' mean reward r_t^n (Eq. 33)."""
+    utility: float
+    """Mean over steps of `info['utility']` where the environment reports it (Eq. 19), else nan."""
+    epsilon: float
+    update_ms: float
+    """Mean wall time of one update (critic + actor + targets) in this episode."""
+    critic_loss: float
+    actor_loss: float
+    wall_s: float
+
+
+def seed_everything(seed: int, threads: int = 1) -> None:
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    torch.set_num_threads(threads)
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    return seed * 100003 + episode
+
+
+def train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, out_dir: Path,
+          *, algo: str, resume: bool = False, checkpoint_every: int = 25,
+          env_spec: dict[str, Any] | None = None, made_by: str = "",
+          on_episode: Callable[[EpisodeLog], None] | None = None) -> list[EpisodeLog]:
+    """Train for `episodes` episodes in total (a resumed run trains only the missing ones)."""
+    seed_everything(seed)
+    env = make_env()
+    agents = list(env.possible_agents)
+    obs_dim = int(env.observation_space(agents[0]).shape[0])
+    n_actions = int(env.action_space(agents[0]).n)
+    learner = MADDPG(len(agents), obs_dim, n_actions, config)
+    replay = ReplayBuffer(config.buffer_size, len(agents), obs_dim)
+    rng = np.random.default_rng(seed)
+    counters = {"episode": 0, "step": 0}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_path = out_dir / LOG_NAME
+    if resume and (out_dir / TRAIN_META).exists():
+        counters = load_training(out_dir, learner, replay, rng)
+        _truncate_log(log_path, counters["episode"])
+    elif log_path.exists():
+        log_path.unlink()
+    meta = PolicyMeta(algo=algo, config=config, agents=agents, obs_dim=obs_dim,
+                      n_actions=n_actions, env=env_spec or {}, made_by=made_by)
+
+    logs: list[EpisodeLog] = []
+    with log_path.open("a", newline="") as fh:
+        writer = csv.DictWriter(fh, LOG_FIELDS)
+        if counters["episode"] == 0:
+            writer.writeheader()
+        for ep in range(counters["episode"], episodes):
+            log = run_episode(env, agents, learner, replay, rng, counters, episode_seed(seed, ep))
+            log = EpisodeLog(episode=ep, **log)
+            writer.writerow(asdict(log))
+            fh.flush()
+            logs.append(log)
+            counters["episode"] = ep + 1
+            if on_episode is not None:
+                on_episode(log)
+            if (ep + 1) % checkpoint_every == 0 or ep + 1 == episodes:
+                save_training(out_dir, learner, replay, counters, rng)
+                save_policy(out_dir, learner.actor, meta)
+    return logs
+
+
+def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuffer,
+                rng: np.random.Generator, counters: dict[str, int],
+                env_seed: int) -> dict[str, float]:
+    """One episode of Algorithm 2's inner loops; `counters['step']` counts environment steps."""
+    cfg = learner.config
+    start = time.perf_counter()
+    observations, _ = env.reset(seed=env_seed)
+    obs = _stack(observations, agents)
+    steps, total_reward, utilities = 0, 0.0, []
+    update_s, losses = [], []
+    eps = epsilon(cfg, counters["step"])
+    while env.agents:
+        eps = epsilon(cfg, counters["step"])
+        actions = learner.act(obs, eps, rng)
+        observations, rewards, terms, truncs, infos = env.step(
+            {a: int(actions[i]) for i, a in enumerate(agents)})
+        next_obs = _stack(observations, agents, like=obs)
+        reward = np.array([rewards.get(a, 0.0) for a in agents], np.float32)
+        terminated = any(terms.get(a, False) for a in agents)
+        replay.add(obs, actions, reward, next_obs, terminated)
+        obs = next_obs
+        steps += 1
+        counters["step"] += 1
+        total_reward += float(reward.mean())
+        info = infos.get(agents[0], {})
+        if "utility" in info:
+            utilities.append(float(info["utility"]))
+        if len(replay) >= cfg.learning_starts and counters["step"] % cfg.update_every == 0:
+            t0 = time.perf_counter()
+            losses.append(learner.update(replay.sample(cfg.batch_size, rng)))
+            update_s.append(time.perf_counter() - t0)
+        if all(terms.get(a, False) or truncs.get(a, False) for a in agents):
+            break
+    return {
+        "steps": steps,
+        "reward": total_reward,
+        "utility": float(np.mean(utilities)) if utilities else float("nan"),
+        "epsilon": eps,
+        "update_ms": 1e3 * _mean(update_s),
+        "critic_loss": _mean([x["critic_loss"] for x in losses]),
+        "actor_loss": _mean([x["actor_loss"] for x in losses]),
+        "wall_s": time.perf_counter() - start,
+    }
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """How to build the training environment, as plain data (it goes into policy.json)."""
+
+    n_uavs: int = 9
+    model: str = "yolov5s"
+    input_size: int = 640
+    route: tuple[tuple[float, float, float], ...] | None = None
+    """Targets (east_m, north_m, task_gb) in the planner's order, or None for random routes."""
+
+    def make(self) -> Any:
+        from policies.env import EnvConfig, SwarmEnv
+        from policies.system_model import SystemConfig
+
+        config = EnvConfig(system=SystemConfig(n_uavs=self.n_uavs),
+                           models=((self.model, self.input_size),))
+        return SwarmEnv(config, route=self.route)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EnvSpec:
+        route = data.get("route")
+        return cls(n_uavs=data["n_uavs"], model=data["model"], input_size=data["input_size"],
+                   route=None if route is None else tuple(tuple(t) for t in route))
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """One seeded run, picklable so several can go to worker processes."""
+
+    algo: str
+    config: MADDPGConfig
+    env: EnvSpec
+    episodes: int
+    seed: int
+    out_dir: Path
+    resume: bool = False
+    made_by: str = ""
+
+
+def run_job(job: TrainJob, progress: Any = None) -> list[EpisodeLog]:
+    """Run `job`; each finished episode goes to `progress.put((seed, log))` if given."""
+    def report(log: EpisodeLog) -> None:
+        if progress is not None:
+            progress.put((job.seed, log))
+
+    return train(job.env.make, job.config, job.episodes, job.seed, job.out_dir, algo=job.algo,
+                 resume=job.resume, env_spec=asdict(job.env), made_by=job.made_by,
+                 on_episode=report)
+
+
+def read_log(path: Path) -> list[dict[str, float]]:
+    with path.open() as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _stack(observations: dict[str, np.ndarray], agents: list[str],
+           like: np.ndarray | None = None) -> np.ndarray:
+    """(N, obs_dim) in agent order; an agent that has left keeps its last observation."""
+    rows = []
+    for i, a in enumerate(agents):
+        if a in observations:
+            rows.append(np.asarray(observations[a], np.float32))
+        else:
+            assert like is not None
+            rows.append(like[i])
+    return np.stack(rows)
+
+
+def _truncate_log(path: Path, episodes: int) -> None:
+    """Drop CSV rows written after the checkpoint we resume from (a run killed mid-way)."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[: 1 + episodes]))

@@ -1,0 +1,146 @@
+"""`swarmctl train`: GDM-MADDPG or MADDPG on the task-assignment environment (Algorithm 2)."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from swarmctl.errors import UserError
+
+ALGOS = {"gdm-maddpg": "diffusion", "maddpg": "mlp"}
+"""CLI name -> actor kind."""
+DEFAULT_EPISODES = 60
+
+
+def planned_route(mission_file: Path) -> tuple[int, tuple[tuple[float, float, float], ...]]:
+    """(N, the planner's route as plain data) for a mission file: `policies` never plans."""
+    from swarmctl.mission import load_mission
+    from swarmctl.planner.routes import plan
+
+    mission = load_mission(mission_file)
+    route = plan(mission)
+    return mission.swarm.vehicles, tuple((s.east_m, s.north_m, s.task_gb) for s in route.stops)
+
+
+def parse_overrides(config: Any, pairs: tuple[str, ...]) -> Any:
+    """Apply `field=value` pairs to a config dataclass, typed by the field's default."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    changes: dict[str, Any] = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        if not sep or name not in fields:
+            raise UserError(f"--set {pair!r}: expected FIELD=VALUE with FIELD one of "
+                            f"{', '.join(fields)}")
+        kind = type(getattr(config, name))
+        try:
+            changes[name] = (text.lower() in ("1", "true", "yes")) if kind is bool else kind(text)
+        except ValueError:
+            raise UserError(f"--set {pair!r}: {text!r} is not a {kind.__name__}") from None
+    return dataclasses.replace(config, **changes)
+
+
+def model_option(text: str) -> tuple[str, int]:
+    name, _, size = text.partition("-")
+    from policies.profile import PROFILE_DIR
+
+    if not (PROFILE_DIR / f"{name}-{size}.json").exists():
+        known = sorted(p.stem for p in PROFILE_DIR.glob("*.json"))
+        raise UserError(f"--model {text!r}: no profile; known: {', '.join(known)}")
+    return name, int(size)
+
+
+@click.command("train")
+@click.option("--algo", type=click.Choice(list(ALGOS)), default="gdm-maddpg", show_default=True)
+@click.option("--mission", type=click.Path(path_type=Path), default=None,
+              help="Train on this mission's planned route (MADDPG+PP); default: random routes.")
+@click.option("--episodes", type=click.IntRange(1), default=DEFAULT_EPISODES, show_default=True)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--seeds", type=click.IntRange(1), default=1, show_default=True,
+              help="Train seeds SEED..SEED+K-1, in parallel processes (out/seed-S each).")
+@click.option("--model", default="yolov5s-640", show_default=True,
+              help="DNN of the tasks (a shipped profile: alexnet-224, vgg16-224, yolov5s-640).")
+@click.option("--steps", "diffusion_steps", type=click.IntRange(1, 100), default=5,
+              show_default=True, help="T, denoising steps of the diffusion actor.")
+@click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE",
+              help="Override a MADDPGConfig field (e.g. --set lr_actor=1e-2); repeatable.")
+@click.option("--resume", is_flag=True, help="Continue from the checkpoint in --out.")
+@click.option("--out", type=click.Path(path_type=Path), required=True)
+def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: int, model: str,
+              diffusion_steps: int, overrides: tuple[str, ...], resume: bool, out: Path) -> None:
+    """Train a task-assignment policy; CSV log, safetensors checkpoints, resumable."""
+    from policies.maddpg import MADDPGConfig
+    from policies.train import EnvSpec, TrainJob
+
+    model_name, input_size = model_option(model)
+    n_uavs, route = (9, None) if mission is None else planned_route(mission)
+    if n_uavs < 2:
+        raise UserError(f"{mission}: task assignment needs a leader and a follower (N >= 2)")
+    config = parse_overrides(MADDPGConfig(actor=ALGOS[algo], diffusion_steps=diffusion_steps),  # type: ignore[arg-type]
+                             overrides)
+    name = "maddpg-pp" if algo == "maddpg" and route is not None else algo
+    env = EnvSpec(n_uavs=n_uavs, model=model_name, input_size=input_size, route=route)
+    made_by = "swarmctl " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
+    jobs = [TrainJob(algo=name, config=config, env=env, episodes=episodes, seed=s,
+                     out_dir=out if seeds == 1 else out / f"seed-{s}", resume=resume,
+                     made_by=made_by)
+            for s in range(seed, seed + seeds)]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot create ({exc.strerror or exc})") from None
+    _run_with_progress(jobs)
+
+
+def _run_with_progress(jobs: list[Any]) -> None:
+    """One bar per seed; several seeds run in spawned processes, one torch thread each."""
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from policies.train import run_job
+
+    columns = (TextColumn("seed {task.fields[seed]}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("reward {task.fields[reward]:>8.3f}"),
+               TextColumn("utility {task.fields[utility]:>7.3f}"),
+               TextColumn("{task.fields[update_ms]:>6.1f} ms/update"), TimeElapsedColumn())
+    with Progress(*columns) as progress:
+        tasks = {job.seed: progress.add_task("train", total=job.episodes, seed=job.seed,
+                                             reward=float("nan"), utility=float("nan"),
+                                             update_ms=float("nan")) for job in jobs}
+
+        def show(seed: int, log: Any) -> None:
+            progress.update(tasks[seed], completed=log.episode + 1, reward=log.reward,
+                            utility=log.utility, update_ms=log.update_ms)
+
+        class Direct:
+            def put(self, item: tuple[int, Any]) -> None:
+                show(*item)
+
+        if len(jobs) == 1:
+            run_job(jobs[0], Direct())
+            return
+        ctx = mp.get_context("spawn")
+        with ctx.Manager() as manager, ProcessPoolExecutor(
+                max_workers=min(len(jobs), os.cpu_count() or 1), mp_context=ctx) as pool:
+            updates = manager.Queue()
+            futures = [pool.submit(run_job, job, updates) for job in jobs]
+            while not all(f.done() for f in futures):
+                with contextlib.suppress(queue_mod.Empty):
+                    show(*updates.get(timeout=0.2))
+            while not updates.empty():
+                show(*updates.get())
+            for f in futures:
+                f.result()
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    app.add_command(train_cmd)
