@@ -123,20 +123,20 @@ def bench_sim(vehicles: int, seconds: float, rate: float, mavsdk_vehicles: int,
     table.add_column("measure")
     table.add_column("value", justify="right")
     rows = [
-        (f"vehicles, {rate:g} Hz positions, {load.seconds:.1f} s", str(load.vehicles)),
-        ("CPU per vehicle (% of one core)", f"{load.cpu_per_vehicle_pct:.3f}"),
-        ("CPU, all vehicles (% of one core)", f"{result['cpu_total_pct']}"),
-        ("worst vehicle's position delivery", f"{load.worst_delivery:.1%}"),
-        ("50-item uploads answered meanwhile", f"{load.uploads_ok}/{load.vehicles}"),
-        ("median upload under load (pymavlink), ms", f"{result['upload_median_ms_under_load']}"),
+        (f"vehicles ({rate:g} Hz positions, {load.seconds:.1f} s)", str(load.vehicles)),
+        ("CPU per vehicle, % of a core", f"{load.cpu_per_vehicle_pct:.3f}"),
+        ("CPU all vehicles, % of a core", f"{result['cpu_total_pct']}"),
+        ("worst position delivery", f"{load.worst_delivery:.1%}"),
+        ("50-item uploads answered", f"{load.uploads_ok}/{load.vehicles}"),
+        ("median upload under load, ms", f"{result['upload_median_ms_under_load']}"),
         ("keeps real time", "yes" if load.real_time else "no"),
-        ("largest N keeping real time", f"{largest}" + (" (sysid limit)"
+        ("largest real-time N", f"{largest}" + (" (sysid limit)"
                                                           if largest == MAX_SYSID else "")),
-        ("  sweep N: delivery", ", ".join(f"{r.vehicles}: {r.worst_delivery:.0%}"
+        ("sweep N: worst delivery", ", ".join(f"{r.vehicles}: {r.worst_delivery:.0%}"
                                          for r in sweep)),
-        (f"MAVSDK 50-item upload, {mavsdk_vehicles} at once, median ms",
+        (f"MAVSDK 50 items x{mavsdk_vehicles}, median ms",
          f"{result['mavsdk_upload_50_median_ms']}"),
-        ("  max ms", f"{result['mavsdk_upload_50_max_ms']}"),
+        (f"MAVSDK 50 items x{mavsdk_vehicles}, max ms", f"{result['mavsdk_upload_50_max_ms']}"),
     ]
     for row in rows:
         table.add_row(*row)
