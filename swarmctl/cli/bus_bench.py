@@ -46,12 +46,12 @@ def codec_section(rounds: int) -> Section:
         row["payload"] = _size_label(row["payload_bytes"])
         if row["transport"] == LABELS["codec"] and row["payload_bytes"] >= 1 << 20:
             met = row["vs_raw_zenoh"] >= -CODEC_TARGET
-            notes.append(f"codec at {row['payload']}: {row['vs_raw_zenoh']:+.1%} vs raw zenoh "
+            notes.append(f"codec at {row['payload']}: {row['vs_raw_zenoh']:+.1%} vs zenoh bytes "
                          f"(target within {CODEC_TARGET:.0%}): {'met' if met else 'MISSED'}")
     columns = {"transport": "transport", "payload": "payload", "messages": "msgs",
                "throughput_mb_s": "MB/s", "latency_p50_ms": "RTT p50 ms",
-               "vs_raw_zenoh": "vs zenoh bytes"}
-    notes.insert(0, f"one way, {WINDOW} messages in flight, median of {rounds} rounds; "
+               "vs_raw_zenoh": "vs bytes"}
+    notes.insert(0, f"one way, {WINDOW} in flight, median of {rounds} rounds; "
                     "RTT: payload out, 1-byte ack back")
     return Section("Tensor codec between two OS processes on loopback", columns, rows, notes)
 

@@ -28,9 +28,9 @@ ACK_KEY = "bench/bus/ack"
 _LEN = struct.Struct("<Q")
 _READY_TIMEOUT_S = 20.0
 LABELS = {
-    "raw": "zenoh, bytes",
-    "tobytes": "zenoh, tensor.tobytes()",
-    "codec": "zenoh, our codec + SHM",
+    "raw": "zenoh bytes",
+    "tobytes": "zenoh tensor.tobytes()",
+    "codec": "zenoh our codec+SHM",
 }
 """Encodings the zenoh rows compare: the floor (bytes ready before the clock starts), what a
 tensor costs without our codec, and our codec."""
