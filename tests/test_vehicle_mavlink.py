@@ -270,3 +270,23 @@ def test_lost_gcs_heartbeat_triggers_rtl_after_the_set_time():
         assert gcs.recv(["HEARTBEAT"], 4.0, is_rtl) is not None
         assert 1.0 <= time.monotonic() - silent <= 2.5
         assert swarm.reports()[0].failsafe == "gcs"
+
+
+def test_command_int_is_handled_like_command_long(gcs):
+    def command_int(command: int, param1: float = 0.0, param2: float = 0.0) -> int:
+        gcs.send(mavlink.MAVLink_command_int_message(
+            1, 1, mavlink.MAV_FRAME_GLOBAL_INT, command, 0, 0, param1, param2, 0, 0, 0, 0, 0))
+        return gcs.recv(["COMMAND_ACK"], 2.0, lambda m: m.command == command).result
+
+    assert command_int(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.LOITER) == \
+        mavlink.MAV_RESULT_ACCEPTED
+    assert gcs.recv(["HEARTBEAT"], 2.0, lambda m: m.custom_mode == CopterMode.LOITER)
+    assert command_int(31011) == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_set_current_is_reported_in_mission_current(swarm, gcs):
+    assert gcs.upload(mission(swarm, 8)) == mavlink.MAV_MISSION_ACCEPTED
+    gcs.send(mavlink.MAVLink_mission_set_current_message(1, 1, 5))
+    current = gcs.recv(["MISSION_CURRENT"], 2.0, lambda m: m.seq == 5)
+    assert current is not None and current.total == 7
+    assert current.mission_state == mavlink.MISSION_STATE_NOT_STARTED
