@@ -1,0 +1,204 @@
+"""`swarmctl run FILE` (plan, upload, fly, report) and `swarmctl bench run`."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from swarmctl.errors import UserError
+
+BENCH_MISSION = Path("missions/paper-w50.yaml")
+BENCH_SPEEDUPS = (50.0, 100.0, 200.0)
+BENCH_BATTERY_WH = 2000.0
+"""The W = 50 tour needs about 570 Wh; the vehicles' 100 Wh default would end it early."""
+FAITHFUL_PCT = 2.0
+
+
+def _route(mission: Any, route_file: Path | None) -> Any:
+    from swarmctl.plan_files import import_route
+    from swarmctl.planner.routes import plan
+
+    return import_route(route_file, mission) if route_file else plan(mission)
+
+
+async def _fly(mission: Any, route: Any, opts: Any, console: Console) -> Any:
+    """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up."""
+    from swarmctl.flight_run import execute
+    from swarmctl.live_view import LiveView
+
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    main = asyncio.current_task()
+
+    def on_sigint() -> None:
+        if stop.is_set() and main is not None:
+            main.cancel()
+        stop.set()
+
+    loop.add_signal_handler(signal.SIGINT, on_sigint)
+    views: list[LiveView] = []
+
+    async def refresh() -> None:
+        while True:
+            for view in views:
+                view.refresh()
+            await asyncio.sleep(0.25)
+
+    def ready(controller: Any) -> None:
+        view = LiveView(controller.record, console)
+        view.__enter__()
+        controller.notify = view.line
+        views.append(view)
+
+    refresher = loop.create_task(refresh())
+    try:
+        return await execute(mission, route, opts, stop=stop, controller_ready=ready)
+    finally:
+        refresher.cancel()
+        loop.remove_signal_handler(signal.SIGINT)
+        for view in views:
+            view.__exit__(None, None, None)
+
+
+@click.command("run")
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("--speedup", type=click.FloatRange(1.0, 200.0), default=50.0, show_default=True,
+              help="Simulated seconds per wall second (embedded vehicles; with --attach, "
+              "the speed-up they run at, which sizes the timeouts).")
+@click.option("--out", type=click.Path(path_type=Path), default=Path("out/run"),
+              show_default=True, help="Directory for report.json, flight.tlog, flight.png.")
+@click.option("--attach", is_flag=True,
+              help="Fly vehicles that already run (e.g. `swarmctl sim`) instead of starting them.")
+@click.option("--vehicles-base-port", "base_port", type=click.IntRange(1, 65535), default=None,
+              help="Vehicle i sends its offboard stream to PORT+i (default: free ports; "
+              "14540 with --attach).")
+@click.option("--gcs-port", type=click.IntRange(1, 65535), default=None,
+              help="Ground-station port every vehicle also sends to (default: free; 14550 "
+              "with --attach).")
+@click.option("--route", "route_file", type=click.Path(path_type=Path), default=None,
+              help="Fly this QGC .plan / WPL file's waypoint order instead of planning.")
+@click.option("--battery-wh", type=click.FloatRange(0.01, 10000.0), default=None,
+              help="Battery of the embedded vehicles, Wh (default: the vehicles' 100 Wh).")
+def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
+            gcs_port: int | None, route_file: Path | None, battery_wh: float | None) -> None:
+    """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report."""
+    from swarmctl.flight_run import RunOptions, write_outputs
+    from swarmctl.mission import load_mission
+
+    mission = load_mission(file)
+    route = _route(mission, route_file)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot create ({exc.strerror or exc})") from None
+    console = Console()
+    opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
+                      battery_wh=battery_wh, tlog=out / "flight.tlog")
+    record = asyncio.run(_fly(mission, route, opts, console))
+    report = write_outputs(out, record, speedup)
+    done = sum(v["status"] == "completed" for v in report["vehicles"].values())
+    reached = sum(t["reached_s"] is not None for t in report["targets"])
+    duration = report["duration_s"]
+    console.print(
+        f"{mission.name}: {done}/{len(report['vehicles'])} vehicles completed, "
+        f"{reached}/{len(report['targets'])} targets reached; flown "
+        f"{report['flown_distance_m'] / 1000:.3f} km of {report['planned_distance_m'] / 1000:.3f}"
+        f" km planned; {duration if duration is None else f'{duration:.1f}'} s simulated in "
+        f"{report['wall_s']:.1f} s" + (" (interrupted)" if report["interrupted"] else ""),
+        highlight=False)
+    console.print(f"wrote {out / 'report.json'}, {out / 'flight.tlog'}, {out / 'flight.png'}",
+                  highlight=False)
+
+
+def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:
+    vehicles = report["vehicles"].values()
+    return {
+        "speedup": report["speedup"],
+        "completed": sum(v["status"] == "completed" for v in vehicles),
+        "vehicles": len(report["vehicles"]),
+        "wall_s": round(wall_s, 2),
+        "sim_s": report["duration_s"],
+        "upload_s": report["upload_s"],
+        "planned_km": report["planned_distance_m"] / 1000,
+        "flown_km": report["flown_distance_m"] / 1000,
+        "flown_over_planned": report["flown_over_planned"],
+    }
+
+
+@click.command("run")
+@click.option("--mission", "mission_file", type=click.Path(path_type=Path),
+              default=BENCH_MISSION, show_default=True)
+@click.option("--speedups", default=",".join(f"{s:g}" for s in BENCH_SPEEDUPS),
+              show_default=True, help="Comma-separated speed-ups to fly the mission at.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of the table.")
+def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
+    """Fly the paper's W = 50, N = 9 mission at several speed-ups; find the fastest faithful.
+
+    Faithful: every vehicle completes, flown/planned ground distance within 2 % of 1, and
+    simulated duration within 2 % of the slowest speed-up's.
+    """
+    from swarmctl.flight_run import RunOptions, execute
+    from swarmctl.mission import load_mission
+    from swarmctl.planner.routes import plan
+    from swarmctl.report import build_report
+
+    try:
+        factors = sorted(float(x) for x in speedups.split(","))
+    except ValueError:
+        raise UserError(f"--speedups: expected comma-separated numbers, got {speedups!r}") from None
+    if not factors or any(not 1.0 <= f <= 200.0 for f in factors):
+        raise UserError("--speedups: each must be within [1, 200]")
+    mission = load_mission(mission_file)
+    route = plan(mission)
+    rows = []
+    with Console(stderr=True).status("flying") as status:
+        for factor in factors:
+            status.update(f"{mission.name} at speed-up {factor:g}")
+            t0 = time.perf_counter()
+            record = asyncio.run(execute(mission, route, RunOptions(
+                speedup=factor, battery_wh=BENCH_BATTERY_WH)))
+            rows.append(_bench_row(build_report(record, factor), time.perf_counter() - t0))
+    base_sim = rows[0]["sim_s"]
+    for row in rows:
+        row["sim_vs_slowest_pct"] = (100.0 * (row["sim_s"] / base_sim - 1.0)
+                                     if row["sim_s"] and base_sim else None)
+        row["faithful"] = bool(
+            row["completed"] == row["vehicles"] and row["flown_over_planned"] is not None
+            and abs(row["flown_over_planned"] - 1.0) * 100 <= FAITHFUL_PCT
+            and row["sim_vs_slowest_pct"] is not None
+            and abs(row["sim_vs_slowest_pct"]) <= FAITHFUL_PCT)
+    faithful = [r["speedup"] for r in rows if r["faithful"]]
+    best = max(faithful) if faithful else None
+    if as_json:
+        click.echo(json.dumps({"mission": mission.name, "rows": rows,
+                               "highest_faithful_speedup": best}, indent=2))
+        return
+    table = Table(title=f"swarmctl bench run: {mission.name}, {len(route.stops)} targets, "
+                  f"{mission.swarm.vehicles} vehicles (embedded, MAVLink over UDP)")
+    for col in ("speed-up", "completed", "wall s", "sim s", "sim vs slowest %", "upload s (all)",
+                "planned km", "flown km", "flown/planned", "faithful"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(f"{r['speedup']:g}", f"{r['completed']}/{r['vehicles']}",
+                      f"{r['wall_s']:.1f}", f"{r['sim_s']:.1f}" if r["sim_s"] else "-",
+                      f"{r['sim_vs_slowest_pct']:+.2f}" if r["sim_vs_slowest_pct"] is not None
+                      else "-", f"{r['upload_s']:.3f}", f"{r['planned_km']:.3f}",
+                      f"{r['flown_km']:.3f}", f"{r['flown_over_planned']:.4f}",
+                      "yes" if r["faithful"] else "no")
+    console = Console()
+    console.print(table)
+    console.print(f"highest faithful speed-up: {best:g}" if best else "no speed-up was faithful",
+                  highlight=False)
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    app.add_command(run_cmd)
+    bench.add_command(bench_run)

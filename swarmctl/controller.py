@@ -1,0 +1,279 @@
+"""Flies a planned swarm mission end to end: connect, upload, start together, follow, land.
+
+The controller owns the order of things and the fate of each vehicle; the wire lives in
+`link`, what the ground knows in `flight_state`, the report in `report`. Each vehicle ends in
+one `Outcome` with a reason, so one vehicle that never answers, refuses its mission, hits a
+failsafe or goes silent is reported by sysid while the others fly on.
+
+Every target the leader reaches is announced as a `TargetReached` to the hooks given to the
+controller (async callables): the DNN stage of the zenoh bus plugs in there.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from swarmctl.flight_state import Reached, TrackPoint, VehicleState
+from swarmctl.link import LinkError, SwarmLink, listen_gcs
+from swarmctl.mission import Mission
+from swarmctl.route import Route
+from swarmctl.tlog import TlogWriter
+from swarmctl.vehicle_missions import UploadPlan
+
+Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", "lost",
+                 "timeout", "interrupted"]
+
+
+@dataclass(frozen=True)
+class TargetReached:
+    """The leader reached target `target_id`: the moment the data collection there begins."""
+
+    target_id: str
+    task_gb: float
+    """L_q, the data collected at the target."""
+    seq: int
+    sim_s: float
+    """Simulated seconds since the vehicles booted."""
+    wall_s: float
+    """Wall seconds since the mission started."""
+    positions: dict[int, TrackPoint]
+    """Last known position of every vehicle in the mission's east/north/up frame."""
+
+
+TargetHook = Callable[[TargetReached], Awaitable[None]]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    sysid: int
+    status: Status
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Where the vehicles are and how long to wait for them (wall seconds)."""
+
+    vehicle_ports: dict[int, int]
+    """sysid -> UDP port the vehicle sends its offboard stream to (we listen there)."""
+    gcs_port: int
+    host: str = "127.0.0.1"
+    connect_timeout_s: float = 10.0
+    silence_timeout_s: float = 5.0
+    """A flying vehicle heard from for this long is reported lost."""
+    flight_timeout_s: float = 600.0
+    land_timeout_s: float = 60.0
+    """After Ctrl-C: how long to wait for the vehicles sent home to land."""
+    telemetry_rate_hz: float = 20.0
+    """Position and landed-state rate asked of every vehicle (wall clock)."""
+    tlog: Path | None = None
+
+
+@dataclass
+class FlightRecord:
+    """Everything the report is built from."""
+
+    mission: Mission
+    route: Route
+    plans: list[UploadPlan]
+    states: dict[int, VehicleState]
+    outcomes: dict[int, Outcome] = field(default_factory=dict)
+    upload_s: dict[int, float] = field(default_factory=dict)
+    upload_wall_s: float = 0.0
+    """Wall time from the first upload to the last verified read-back, all vehicles."""
+    reached: list[Reached] = field(default_factory=list)
+    targets: list[TargetReached] = field(default_factory=list)
+    start_sim_s: float | None = None
+    wall_s: float = 0.0
+    interrupted: bool = False
+
+    @property
+    def leader(self) -> int:
+        return self.plans[0].sysid
+
+
+Notify = Callable[[str], None]
+
+
+class Controller:
+    """Runs one mission over `config`'s ports; `run()` returns the `FlightRecord`."""
+
+    def __init__(self, mission: Mission, route: Route, plans: list[UploadPlan],
+                 config: ControllerConfig, hooks: Sequence[TargetHook] = (),
+                 notify: Notify | None = None):
+        self.config = config
+        self.hooks = list(hooks)
+        self.notify = notify or (lambda line: None)
+        o = mission.origin
+        self.record = FlightRecord(mission, route, plans, {
+            p.sysid: VehicleState(p.sysid, (o.lat, o.lon, o.alt_m), p.flown_seqs,
+                                  {seq: (e, n) for seq, e, n in p.waypoints})
+            for p in plans})
+        self._plans = {p.sysid: p for p in plans}
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._t0 = time.monotonic()
+
+    @property
+    def flying(self) -> list[int]:
+        """Vehicles started and not yet resolved."""
+        return [s for s in self._plans if s not in self.record.outcomes]
+
+    async def run(self, stop: asyncio.Event | None = None) -> FlightRecord:
+        """Fly; when `stop` is set (Ctrl-C), send every vehicle home, wait, and return."""
+        stop = stop or asyncio.Event()
+        cfg = self.config
+        tlog = TlogWriter(cfg.tlog) if cfg.tlog else None
+        monitor = link = None
+        try:
+            monitor = await listen_gcs(cfg.gcs_port, self._on_message, tlog, cfg.host)
+            link = await SwarmLink.open(cfg.vehicle_ports.values(), cfg.host)
+            await self._prepare(link)
+            if self.flying and not stop.is_set():
+                await self._start(link)
+                await self._follow(stop)
+            if stop.is_set():
+                await self._go_home(link)
+        finally:
+            if self._tasks:
+                await asyncio.gather(*self._tasks, return_exceptions=True)
+            if link is not None:
+                link.close()
+            if monitor is not None:
+                monitor.close()
+            if tlog is not None:
+                tlog.close()
+            self.record.wall_s = time.monotonic() - self._t0
+        return self.record
+
+    def _resolve(self, sysid: int, status: Status, reason: str | None = None) -> None:
+        if sysid not in self.record.outcomes:
+            self.record.outcomes[sysid] = Outcome(sysid, status, reason)
+            self.notify(f"vehicle {sysid}: {status}" + (f" ({reason})" if reason else ""))
+
+    async def _prepare(self, link: SwarmLink) -> None:
+        """Find every vehicle, upload and verify all missions in parallel."""
+        cfg = self.config
+        found = await link.discover(self._plans, cfg.connect_timeout_s)
+        for sysid in self._plans:
+            if sysid not in found:
+                self._resolve(sysid, "no_answer", f"no autopilot heartbeat in "
+                              f"{cfg.connect_timeout_s:g} s on udp {cfg.host}:"
+                              f"{cfg.vehicle_ports[sysid]}")
+        self.notify(f"connected to {len(found)} of {len(self._plans)} vehicles")
+        await asyncio.gather(*(link.set_rates(s, cfg.telemetry_rate_hz) for s in self.flying))
+        t0 = time.perf_counter()
+        await asyncio.gather(*(self._upload(link, s) for s in self.flying))
+        self.record.upload_wall_s = time.perf_counter() - t0
+
+    async def _upload(self, link: SwarmLink, sysid: int) -> None:
+        plan = self._plans[sysid]
+        try:
+            self.record.upload_s[sysid] = await link.upload(sysid, plan.items)
+        except LinkError as exc:
+            self._resolve(sysid, "refused", exc.reason)
+            return
+        self.notify(f"vehicle {sysid}: {len(plan.items)} items uploaded and read back "
+                    f"({self.record.upload_s[sysid] * 1000:.0f} ms)")
+
+    async def _start(self, link: SwarmLink) -> None:
+        """Arm and start every vehicle at once (one gather), so the formation leaves together."""
+        ready = self.flying
+        for sysid in ready:
+            self.record.states[sysid].started = True
+        leader = self.record.states.get(self.record.leader)
+        self._t0 = time.monotonic()
+        if leader is not None:
+            self.record.start_sim_s = leader.sim_now(self._t0)
+        results = await asyncio.gather(*(link.start(s) for s in ready), return_exceptions=True)
+        for sysid, result in zip(ready, results, strict=True):
+            if isinstance(result, LinkError):
+                self._resolve(sysid, "refused", result.reason)
+            elif isinstance(result, BaseException):
+                raise result
+        self.notify(f"started {len(self.flying)} vehicles")
+
+    async def _follow(self, stop: asyncio.Event) -> None:
+        """Watch until every started vehicle has landed, gone silent, or time ran out."""
+        deadline = time.monotonic() + self.config.flight_timeout_s
+        while self.flying and not stop.is_set():
+            now = time.monotonic()
+            for sysid in self.flying:
+                self._check(sysid, now)
+            if now >= deadline:
+                for sysid in self.flying:
+                    self._resolve(sysid, "timeout", f"still flying after "
+                                  f"{self.config.flight_timeout_s:g} s wall")
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 0.1)
+
+    def _check(self, sysid: int, now: float) -> None:
+        state = self.record.states[sysid]
+        heard = state.last_heard_wall
+        if heard is None or now - heard > self.config.silence_timeout_s:
+            since = now - (heard if heard is not None else self._t0)
+            self._resolve(sysid, "lost", f"no MAVLink for {since:.1f} s, last at item "
+                          f"{state.current_seq}")
+        elif state.landed_s is not None and (
+                state.battery_read_after_landing
+                or now - (state.landed_wall or now) > self.config.silence_timeout_s / 2):
+            if state.items_reached == len(state.flown_seqs):
+                self._resolve(sysid, "completed")
+            elif state.failsafe is not None:
+                self._resolve(sysid, "failsafe", state.failsafe)
+            else:
+                self._resolve(sysid, "incomplete", f"landed after {state.items_reached} of "
+                              f"{len(state.flown_seqs)} items")
+
+    async def _go_home(self, link: SwarmLink) -> None:
+        """Ctrl-C: every vehicle still flying returns to launch; wait for them to land."""
+        self.record.interrupted = True
+        airborne = [s for s in self.flying if self.record.states[s].armed]
+        for sysid in airborne:
+            self.record.states[sysid].rtl_commanded = True
+        self.notify(f"interrupted: returning {len(airborne)} vehicles to launch")
+        results = await asyncio.gather(*(link.return_to_launch(s) for s in airborne),
+                                       return_exceptions=True)
+        for result in results:
+            if isinstance(result, LinkError):
+                self.notify(str(result))
+        deadline = time.monotonic() + self.config.land_timeout_s
+        while any(self.record.states[s].armed for s in airborne) and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
+        for sysid in self.flying:
+            state = self.record.states[sysid]
+            where = "landed" if not state.armed else "still in the air"
+            self._resolve(sysid, "interrupted", f"sent home at item {state.current_seq}, {where}")
+
+    def _on_message(self, msg: mavlink.MAVLink_message, wall: float) -> None:
+        state = self.record.states.get(msg.get_srcSystem())
+        if state is None or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
+            return
+        for event in state.feed(msg, wall):
+            self.record.reached.append(event)
+            if event.sysid == self.record.leader:
+                self._target_event(event, wall)
+
+    def _target_event(self, event: Reached, wall: float) -> None:
+        target = self._plans[event.sysid].target_at(event.seq)
+        if target is None:
+            return
+        stop = next(s for s in self.record.route.stops if s.id == target)
+        positions = {s: p for s, st in self.record.states.items()
+                     if (p := st.position) is not None}
+        reached = TargetReached(target, stop.task_gb, event.seq, event.sim_s,
+                                wall - self._t0, positions)
+        self.record.targets.append(reached)
+        since = event.sim_s - (self.record.start_sim_s or 0.0)
+        self.notify(f"leader reached {target} ({stop.task_gb:g} GB) at t = {since:.1f} s")
+        for hook in self.hooks:
+            task = asyncio.get_running_loop().create_task(hook(reached))
+            self._tasks.add(task)
+            task.add_done_callback(self._tasks.discard)

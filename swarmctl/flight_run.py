@@ -1,0 +1,140 @@
+"""One `swarmctl run`: plan, start the embedded vehicles (or attach), fly, write the outputs.
+
+Shared by `swarmctl run` and `swarmctl bench run`. Ports: the embedded default picks free
+UDP ports for the vehicles' offboard streams and the ground-station stream, so two runs (or
+a `swarmctl sim` next to a run) never collide; `--vehicles-base-port` / `--gcs-port` pin
+them. `--attach` listens where `swarmctl sim` sends by default: 14540+i and 14550.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from swarmctl.controller import Controller, ControllerConfig, FlightRecord, Notify, TargetHook
+from swarmctl.errors import UserError
+from swarmctl.mission import Mission
+from swarmctl.mission_builder import build_missions, hold_time_s
+from swarmctl.report import build_report
+from swarmctl.route import Route
+from swarmctl.vehicle_missions import upload_plans
+
+OFFBOARD_BASE_PORT = 14540
+GCS_PORT = 14550
+PARKING_SPACING_M = 5.0
+"""Embedded vehicles stand this far apart on the ground, east of home, as `swarmctl sim`."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    speedup: float = 50.0
+    attach: bool = False
+    base_port: int | None = None
+    gcs_port: int | None = None
+    battery_wh: float | None = None
+    """Battery of the embedded vehicles (None: the vehicle default)."""
+    tlog: Path | None = None
+    host: str = "127.0.0.1"
+
+
+def planned_sim_s(route: Route) -> float:
+    """Cruise plus holds of the planned tour, simulated seconds (climbs not counted)."""
+    cruise = sum(leg.t_next_s for leg in route.legs)
+    return cruise + sum(hold_time_s(s.hover_s) for s in route.stops)
+
+
+def free_udp_port_block(count: int, host: str = "127.0.0.1", attempts: int = 200) -> int:
+    """The first of `count` consecutive UDP ports that were free a moment ago.
+
+    The vehicles number their offboard ports base + i, so the block must be consecutive;
+    it is probed from the kernel's ephemeral picks, which other programs avoid reusing.
+    """
+    for _ in range(attempts):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind((host, 0))
+            base = probe.getsockname()[1]
+        if base + count > 65535:
+            continue
+        socks = []
+        try:
+            for port in range(base, base + count):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(sock)
+                sock.bind((host, port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for sock in socks:
+                sock.close()
+    raise UserError(f"no {count} consecutive free UDP ports on {host}")
+
+
+def _ports(mission: Mission, opts: RunOptions) -> tuple[dict[int, int], int]:
+    n = mission.swarm.vehicles
+    if opts.attach:
+        base = opts.base_port or OFFBOARD_BASE_PORT
+        return {i + 1: base + i for i in range(n)}, opts.gcs_port or GCS_PORT
+    base = opts.base_port or free_udp_port_block(n + 1, opts.host)
+    ports = {i + 1: base + i for i in range(n)}
+    return ports, opts.gcs_port or (base + n if not opts.base_port
+                                    else free_udp_port_block(1, opts.host))
+
+
+async def execute(mission: Mission, route: Route, opts: RunOptions,
+                  hooks: Sequence[TargetHook] = (), notify: Notify | None = None,
+                  stop: asyncio.Event | None = None,
+                  controller_ready: Any = None) -> FlightRecord:
+    """Fly `route` with the embedded vehicles (or attached ones) and return the record."""
+    from vehicles_sim.swarm import Swarm, SwarmConfig
+
+    plans = upload_plans(build_missions(route, mission), route, mission)
+    ports, gcs = _ports(mission, opts)
+    sim_s = planned_sim_s(route)
+    config = ControllerConfig(
+        ports, gcs, opts.host, tlog=opts.tlog,
+        flight_timeout_s=30.0 + 3.0 * (sim_s + 600.0) / opts.speedup)
+    controller = Controller(mission, route, plans, config, hooks, notify)
+    if controller_ready is not None:
+        controller_ready(controller)
+    swarm = None
+    if not opts.attach:
+        o = mission.origin
+        params = {"BATT_CAP_WH": opts.battery_wh} if opts.battery_wh else {}
+        try:
+            swarm = Swarm(SwarmConfig(
+                vehicles=mission.swarm.vehicles, speedup=opts.speedup,
+                home=(o.lat, o.lon, o.alt_m), spacing_m=PARKING_SPACING_M,
+                offboard_base_port=ports[1],
+                gcs_port=gcs, listen_base_port=0, params=params, host=opts.host))
+        except ValueError as exc:
+            raise UserError(f"embedded vehicles: {exc}") from None
+        try:
+            swarm.start()
+        except OSError as exc:
+            raise UserError(f"cannot start the embedded vehicles ({exc})") from None
+    try:
+        return await controller.run(stop)
+    except OSError as exc:
+        raise UserError(f"cannot listen for the vehicles ({exc})") from None
+    finally:
+        if swarm is not None:
+            swarm.stop()
+
+
+def write_outputs(out: Path, record: FlightRecord, speedup: float) -> dict[str, Any]:
+    """report.json and flight.png into `out` (the tlog was written during the flight)."""
+    from swarmctl.flight_plot import write_flight_png
+
+    report = build_report(record, speedup)
+    try:
+        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        write_flight_png(out / "flight.png", record)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot write the report ({exc.strerror or exc})") from None
+    return report

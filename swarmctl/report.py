@@ -1,0 +1,79 @@
+"""report.json from a `FlightRecord` (pure: no I/O, no clocks).
+
+Times are simulated seconds from the moment the mission was started (`reached_s`,
+`duration_s`, `flight_time_s`); `wall_s` and `upload_s` are wall-clock seconds. Distances
+are ground-track lengths in the mission's east/north frame, comparable with the planner's
+`planned_distance_m` (a horizontal tour); climbs and descents are not in them. Energy and
+battery are what each vehicle reports (BATTERY_STATUS, SYS_STATUS). The DNN stage adds its
+own object later; until then there are no DNN figures here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from swarmctl.controller import FlightRecord
+from swarmctl.mission_builder import hold_time_s
+
+SCHEMA = 1
+
+
+def _rel(sim_s: float | None, start: float | None) -> float | None:
+    if sim_s is None or start is None:
+        return None
+    return round(sim_s - start, 3)
+
+
+def vehicle_row(record: FlightRecord, sysid: int) -> dict[str, Any]:
+    plan = next(p for p in record.plans if p.sysid == sysid)
+    state = record.states[sysid]
+    outcome = record.outcomes.get(sysid)
+    flight = (state.landed_s - state.took_off_s
+              if state.took_off_s is not None and state.landed_s is not None else None)
+    upload = record.upload_s.get(sysid)
+    return {
+        "role": "leader" if sysid == record.leader else "follower",
+        "status": outcome.status if outcome else "incomplete",
+        "reason": outcome.reason if outcome else None,
+        "items_uploaded": len(plan.items) if upload is not None else 0,
+        "items_reached": state.items_reached,
+        "items_to_reach": len(plan.flown_seqs),
+        "reached_inferred": sum(r.inferred for r in state.reached.values()),
+        "distance_m": round(state.ground_distance_m, 2),
+        "energy_j": state.energy_j,
+        "battery_end_pct": state.battery_pct,
+        "failsafe": state.failsafe,
+        "flight_time_s": round(flight, 3) if flight is not None else None,
+        "upload_s": round(upload, 6) if upload is not None else None,
+        "formation_offset_m": [plan.offset_east_m, plan.offset_north_m],
+    }
+
+
+def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str, Any]:
+    """The report document; `speedup` is recorded when the controller set it."""
+    start = record.start_sim_s
+    stops = {s.id: s for s in record.route.stops}
+    reached = {t.target_id: t for t in record.targets}
+    leader = record.states[record.leader]
+    ends = [s.landed_s for s in record.states.values() if s.landed_s is not None]
+    planned = record.route.distance_m
+    return {
+        "schema": SCHEMA,
+        "mission": record.mission.name,
+        "speedup": speedup,
+        "interrupted": record.interrupted,
+        "route": list(record.route.sequence),
+        "planned_distance_m": round(planned, 2),
+        "flown_distance_m": round(leader.ground_distance_m, 2),
+        "flown_over_planned": round(leader.ground_distance_m / planned, 5) if planned else None,
+        "duration_s": _rel(max(ends), start) if ends else None,
+        "wall_s": round(record.wall_s, 3),
+        "upload_s": round(record.upload_wall_s, 6),
+        "vehicles": {str(p.sysid): vehicle_row(record, p.sysid) for p in record.plans},
+        "targets": [
+            {"id": stop.id, "task_gb": stop.task_gb,
+             "reached_s": _rel(reached[stop.id].sim_s, start) if stop.id in reached else None,
+             "hold_s": hold_time_s(stop.hover_s)}
+            for stop in stops.values()
+        ],
+    }
