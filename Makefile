@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/swarmctl plan missions/demo.yaml --out out/demo
+	$(BIN)/swarmctl run missions/demo.yaml --out out/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

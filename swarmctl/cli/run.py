@@ -92,13 +92,18 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report."""
     from swarmctl.flight_run import RunOptions, write_outputs
     from swarmctl.mission import load_mission
+    from swarmctl.plan_outputs import write_plan_outputs
+    from swarmctl.planner.routes import plan
 
     mission = load_mission(file)
+    t0 = time.perf_counter()
     route = _route(mission, route_file)
+    planner_s = time.perf_counter() - t0
     try:
         out.mkdir(parents=True, exist_ok=True)
+        write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s)
     except OSError as exc:
-        raise UserError(f"{out}: cannot create ({exc.strerror or exc})") from None
+        raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
     console = Console()
     opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
                       battery_wh=battery_wh, tlog=out / "flight.tlog")
@@ -114,8 +119,8 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         f" km planned; {duration if duration is None else f'{duration:.1f}'} s simulated in "
         f"{report['wall_s']:.1f} s" + (" (interrupted)" if report["interrupted"] else ""),
         highlight=False)
-    console.print(f"wrote {out / 'report.json'}, {out / 'flight.tlog'}, {out / 'flight.png'}",
-                  highlight=False)
+    console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan (plan.json, "
+                  "route.png, mission.plan, mission.waypoints)", highlight=False)
 
 
 def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:
