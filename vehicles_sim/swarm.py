@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from vehicles_sim.clock import SimClock
@@ -137,15 +137,18 @@ class Swarm:
         """Run on the current loop until `stop` is set (forever when None)."""
         self._loop = asyncio.get_running_loop()
         self._stop = stop or asyncio.Event()
-        transports = await self._open(self._loop)
-        self._ready.set()
-        if on_ready is not None:
-            on_ready()
-        ticker = asyncio.create_task(self._tick_forever())
+        transports: list[asyncio.BaseTransport] = []
+        ticker = None
         try:
+            await self._open(self._loop, transports)
+            self._ready.set()
+            if on_ready is not None:
+                on_ready()
+            ticker = asyncio.create_task(self._tick_forever())
             await self._stop.wait()
         finally:
-            ticker.cancel()
+            if ticker is not None:
+                ticker.cancel()
             for transport in transports:
                 transport.close()
             await asyncio.sleep(0)
@@ -169,10 +172,11 @@ class Swarm:
             self._error = exc
             self._ready.set()
 
-    async def _open(self, loop: asyncio.AbstractEventLoop) -> Sequence[asyncio.BaseTransport]:
+    async def _open(self, loop: asyncio.AbstractEventLoop,
+                    transports: list[asyncio.BaseTransport]) -> None:
+        """Bind one socket per vehicle, appending each to `transports` as it opens."""
         cfg = self.config
         home = LocalFrame(*cfg.home)
-        transports = []
         for i in range(cfg.first_index, cfg.first_index + cfg.vehicles):
             destinations = []
             if cfg.offboard_base_port is not None:
@@ -187,7 +191,6 @@ class Swarm:
                 lambda vehicle=vehicle: vehicle, local_addr=(cfg.host, port))
             transports.append(transport)
             self.vehicles.append(vehicle)
-        return transports
 
     async def _tick_forever(self) -> None:
         period = self.config.tick_s
