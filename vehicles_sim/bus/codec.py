@@ -95,10 +95,10 @@ def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, in
 def encode_tensors(frame: TensorFrame) -> bytes:
     """One frame as `bytes`: the tensors' memory joined behind the header in one copy.
 
-    `bytes` rather than a reused `bytearray`: the binding reads a `bytes` argument in place
-    but copies a `bytearray` first (`ZBytes`, shared-memory writes), which cost more than
-    the fresh allocation (measured in-process at 1 MB: 377 us against 711 us per frame
-    into shared memory).
+    `bytes` rather than a reused `bytearray`: the binding reads a `bytearray` argument about
+    twice as slowly (`ZBytes`, shared-memory writes; it appears to copy it first), which
+    cost more than the fresh allocation (measured in-process at 1 MB: 377 us against
+    711 us per frame into shared memory).
     """
     header, placed = _layout(frame)
     end = _PREFIX.size + len(header)
