@@ -34,7 +34,8 @@ class LoadResult:
     rate_hz: float
     seconds: float
     cpu_s: float
-    worst_delivery: float
+    worst_count: int
+    expected_count: float
     uploads_ok: int
     upload_median_s: float
 
@@ -43,8 +44,14 @@ class LoadResult:
         return 100.0 * self.cpu_s / self.seconds / self.vehicles
 
     @property
+    def worst_delivery(self) -> float:
+        return self.worst_count / self.expected_count
+
+    @property
     def real_time(self) -> bool:
-        return self.worst_delivery >= REAL_TIME_RATIO and self.uploads_ok == self.vehicles
+        """Counting windows cut one message either way, so one missing is not lateness."""
+        enough = self.worst_count >= REAL_TIME_RATIO * self.expected_count - 1
+        return enough and self.uploads_ok == self.vehicles
 
 
 def survey_mission(frame_lat: float, frame_lon: float, count: int) -> list[MissionItem]:
@@ -109,10 +116,9 @@ def run_load(vehicles: int, seconds: float = 5.0, rate_hz: float = 10.0,
             cpu = swarm.thread_cpu_s() - cpu0
     finally:
         counter.close()
-    expected = rate_hz * elapsed
-    worst = min(counter.counts.get(sysid, 0) for sysid in range(1, vehicles + 1)) / expected
+    worst = min(counter.counts.get(sysid, 0) for sysid in range(1, vehicles + 1))
     ok = [d for d in durations if d is not None]
-    return LoadResult(vehicles, rate_hz, elapsed, cpu, worst, len(ok),
+    return LoadResult(vehicles, rate_hz, elapsed, cpu, worst, rate_hz * elapsed, len(ok),
                       statistics.median(ok) if ok else math.nan)
 
 
