@@ -132,8 +132,8 @@ def bench_sim(vehicles: int, seconds: float, rate: float, mavsdk_vehicles: int,
         ("keeps real time", "yes" if load.real_time else "no"),
         ("largest real-time N", f"{largest}" + (" (sysid limit)"
                                                           if largest == MAX_SYSID else "")),
-        ("sweep N: worst delivery", ", ".join(f"{r.vehicles}: {r.worst_delivery:.0%}"
-                                         for r in sweep)),
+        ("sweep N:worst delivery", " ".join(f"{r.vehicles}:{r.worst_delivery:.0%}"
+                                            for r in sweep)),
         (f"MAVSDK 50 items x{mavsdk_vehicles}, median ms",
          f"{result['mavsdk_upload_50_median_ms']}"),
         (f"MAVSDK 50 items x{mavsdk_vehicles}, max ms", f"{result['mavsdk_upload_50_max_ms']}"),
