@@ -188,17 +188,21 @@ class Controller:
         ready = self.flying
         for sysid in ready:
             self.record.states[sysid].started = True
-        leader = self.record.states.get(self.record.leader)
         self._t0 = time.monotonic()
-        if leader is not None:
-            self.record.start_sim_s = leader.sim_now(self._t0)
-        results = await asyncio.gather(*(link.start(s) for s in ready), return_exceptions=True)
+        results = await asyncio.gather(*(self._start_one(link, s) for s in ready),
+                                       return_exceptions=True)
         for sysid, result in zip(ready, results, strict=True):
             if isinstance(result, LinkError):
                 self._resolve(sysid, "refused", result.reason)
             elif isinstance(result, BaseException):
                 raise result
         self.notify(f"started {len(self.flying)} vehicles")
+
+    async def _start_one(self, link: SwarmLink, sysid: int) -> None:
+        """Start one vehicle; the leader's accepted start is time 0 of the report."""
+        await link.start(sysid)
+        if sysid == self.record.leader:
+            self.record.start_sim_s = self.record.states[sysid].sim_now(time.monotonic())
 
     async def _follow(self, stop: asyncio.Event) -> None:
         """Watch until every started vehicle has landed, gone silent, or time ran out."""

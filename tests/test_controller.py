@@ -1,0 +1,188 @@
+"""End-to-end flights through real UDP MAVLink: the controller, MAVSDK and simulated vehicles.
+
+Each test flies a small mission at a high speed-up and checks what the report says against
+the plan, the vehicle model's own truth, and Eq. 6.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import math
+
+import pytest
+from conftest import free_udp_port_block
+from pymavlink import mavutil
+
+from policies.system_model import RotorcraftParams, propulsion_power
+from swarmctl.controller import Controller, ControllerConfig, TargetReached
+from swarmctl.mission import parse_mission
+from swarmctl.mission_builder import build_missions, hold_time_s
+from swarmctl.planner.routes import plan
+from swarmctl.report import build_report
+from swarmctl.vehicle_missions import upload_plans
+from vehicles_sim.faults import FaultSpec
+from vehicles_sim.params import SPECS_BY_NAME
+from vehicles_sim.swarm import Swarm, SwarmConfig
+
+pytestmark = pytest.mark.slow
+
+ALT_M, SPEED = 20.0, 20.0
+CLIMB = SPECS_BY_NAME["WP_SPEED_UP"].default
+DESCENT = SPECS_BY_NAME["WP_SPEED_DN"].default
+
+
+def small_mission(vehicles: int) -> object:
+    return parse_mission(f"""
+name: small
+origin: {{lat: 47.397742, lon: 8.545594}}
+altitude_m: {ALT_M}
+speed_mps: {SPEED}
+swarm: {{vehicles: {vehicles}, formation: v, spacing_m: 15}}
+planner: {{processing_rate_gb_per_min: 10}}
+targets:
+  - {{id: A, east_m: 400.0, north_m: 0.0, task_gb: 3.0}}
+  - {{id: B, east_m: 400.0, north_m: 500.0, task_gb: 1.0}}
+  - {{id: C, east_m: -200.0, north_m: 300.0, task_gb: 0.0}}
+""")
+
+
+def start_swarms(mission, groups, speedup):
+    """One in-process Swarm per group (dicts of SwarmConfig fields with first_index and
+    vehicles); sysids no group covers never answer. Returns (base port, swarms)."""
+    n = mission.swarm.vehicles
+    base = free_udp_port_block(n + 1)
+    o = mission.origin
+    return base, [Swarm(SwarmConfig(speedup=speedup, home=(o.lat, o.lon, o.alt_m),
+                                    offboard_base_port=base, gcs_port=base + n,
+                                    listen_base_port=0, **g)).start() for g in groups]
+
+
+async def fly(mission, groups, speedup, hooks=(), tlog=None, killed=(), **config):
+    """Fly `mission` over real UDP; return the route, record, report and the vehicles' truth.
+
+    `hooks` are called with the swarms first, so a test can kill one mid-flight (and list
+    it in `killed`, which is not stopped again)."""
+    route = plan(mission)
+    plans = upload_plans(build_missions(route, mission), route, mission)
+    n = mission.swarm.vehicles
+    base, swarms = start_swarms(mission, groups, speedup)
+    cfg = ControllerConfig({i + 1: base + i for i in range(n)}, base + n, tlog=tlog,
+                           **{"connect_timeout_s": 5.0, "flight_timeout_s": 60.0, **config})
+    bound = [functools.partial(hook, swarms) for hook in hooks]
+    try:
+        record = await Controller(mission, route, plans, cfg, bound).run()
+        truths = {r.sysid: r for s in swarms if s not in killed for r in s.reports()}
+    finally:
+        for s in swarms:
+            if s not in killed:
+                s.stop()
+    return route, record, build_report(record, speedup), truths
+
+
+async def test_small_mission_flies_as_planned(tmp_path) -> None:
+    mission = small_mission(3)
+    events: list[TargetReached] = []
+
+    async def hook(swarms: list[Swarm], event: TargetReached) -> None:
+        events.append(event)
+
+    route, record, report, truth = await fly(
+        mission, [{"first_index": 0, "vehicles": 3}], speedup=100.0, hooks=[hook],
+        tlog=tmp_path / "flight.tlog")
+    assert {s: v["status"] for s, v in report["vehicles"].items()} == dict.fromkeys(
+        ("1", "2", "3"), "completed")
+    assert [t["id"] for t in report["targets"]] == list(route.sequence)
+    assert [e.target_id for e in events] == list(route.sequence)
+    assert all(sorted(e.positions) == [1, 2, 3] for e in events)
+    assert [e.task_gb for e in events] == [s.task_gb for s in route.stops]
+
+    expected, t = [], ALT_M / CLIMB
+    for leg, stop in zip(route.legs, route.stops, strict=False):
+        t += leg.t_next_s
+        expected.append(t)
+        t += hold_time_s(stop.hover_s)
+    reached = [tgt["reached_s"] for tgt in report["targets"]]
+    assert reached == pytest.approx(expected, abs=3.0)
+    assert report["flown_over_planned"] == pytest.approx(1.0, abs=0.01)
+
+    rotor = RotorcraftParams()
+    airborne = t + route.legs[-1].t_next_s + ALT_M / DESCENT
+    assert report["duration_s"] == pytest.approx(airborne, abs=6.0)
+    for sysid, row in report["vehicles"].items():
+        model = truth[int(sysid)]
+        assert row["items_reached"] == row["items_to_reach"] == 5
+        assert row["items_uploaded"] == 7
+        assert row["distance_m"] == pytest.approx(model.distance_m - 2 * ALT_M, rel=0.01)
+        cruise_s = row["distance_m"] / SPEED
+        eq6 = (propulsion_power(SPEED, rotor) * cruise_s
+               + propulsion_power(0.0, rotor) * (airborne - cruise_s))
+        assert row["energy_j"] == pytest.approx(eq6, rel=0.015)
+        assert row["energy_j"] == pytest.approx(model.energy_j, abs=100.0)
+        assert row["battery_end_pct"] == round(model.battery_pct)
+        assert row["failsafe"] is None
+
+    log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
+    seen = []
+    while (msg := log.recv_match(type="MISSION_ITEM_REACHED")) is not None:
+        if msg.get_srcSystem() == 1:
+            seen.append(msg.seq)
+    assert seen == [1, 3, 4, 5, 6]
+
+
+async def test_killed_and_silent_vehicles_are_reported_and_the_rest_finish() -> None:
+    mission = small_mission(4)
+    route = plan(mission)
+    killed: list[Swarm] = []
+
+    async def kill_vehicle_3(swarms: list[Swarm], event: TargetReached) -> None:
+        if event.target_id == route.sequence[0]:
+            killed.append(swarms[1])
+            await asyncio.to_thread(swarms[1].stop)
+
+    groups = [{"first_index": 0, "vehicles": 2}, {"first_index": 2, "vehicles": 1}]
+    _, _, report, _ = await fly(mission, groups, speedup=200.0, hooks=[kill_vehicle_3],
+                                killed=killed, connect_timeout_s=2.0, silence_timeout_s=1.5)
+    vehicles = report["vehicles"]
+    assert killed
+    assert vehicles["1"]["status"] == vehicles["2"]["status"] == "completed"
+    assert vehicles["3"]["status"] == "lost"
+    assert vehicles["3"]["reason"].startswith("no MAVLink for")
+    assert 0 < vehicles["3"]["items_reached"] < 5
+    assert vehicles["4"]["status"] == "no_answer"
+    assert "no autopilot heartbeat" in vehicles["4"]["reason"]
+    assert vehicles["4"]["items_uploaded"] == 0
+    assert all(t["reached_s"] is not None for t in report["targets"])
+    assert [t["id"] for t in report["targets"]] == list(route.sequence)
+
+
+async def test_refused_mission_and_battery_failsafe_are_reported_by_sysid() -> None:
+    mission = small_mission(3)
+    groups = [{"first_index": 0, "vehicles": 1},
+              {"first_index": 1, "vehicles": 1, "params": {"BATT_CAP_WH": 3.0}},
+              {"first_index": 2, "vehicles": 1, "capacity": 4}]
+    _, _, report, truth = await fly(mission, groups, speedup=200.0)
+    vehicles = report["vehicles"]
+    assert vehicles["1"]["status"] == "completed"
+    assert vehicles["2"]["status"] == "failsafe"
+    assert vehicles["2"]["failsafe"] == vehicles["2"]["reason"] == (
+        "Failsafe: battery, returning to launch")
+    assert truth[2].failsafe == "battery" and truth[2].landed
+    assert vehicles["2"]["items_reached"] < 5
+    assert vehicles["3"]["status"] == "refused"
+    assert vehicles["3"]["reason"] == "mission refused (TOO_MANY_MISSION_ITEMS)"
+    assert truth[3].mission_state == "NO_MISSION" and not truth[3].armed
+
+
+async def test_mission_completes_under_20_percent_loss_each_way() -> None:
+    mission = small_mission(3)
+    faults = FaultSpec(drop_in=0.2, drop_out=0.2, seed=7)
+    route, _, report, truth = await fly(
+        mission, [{"first_index": 0, "vehicles": 3, "faults": faults,
+                   "request_timeout_s": 0.3}], speedup=100.0)
+    assert {v["status"] for v in report["vehicles"].values()} == {"completed"}
+    assert all(r.mission_state == "COMPLETE" for r in truth.values())
+    reached = [t["reached_s"] for t in report["targets"]]
+    assert None not in reached and reached == sorted(reached)
+    assert report["flown_over_planned"] == pytest.approx(1.0, abs=0.03)
+    assert not math.isnan(report["duration_s"])

@@ -1,0 +1,95 @@
+"""`swarmctl run` as a user runs it: a real process, files on disk, Ctrl-C, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+SWARMCTL = [sys.executable, "-m", "swarmctl"]
+MISSION = """\
+name: cli-small
+origin: {lat: 47.397742, lon: 8.545594}
+altitude_m: 20
+speed_mps: 20
+swarm: {vehicles: 2, formation: line, spacing_m: 10}
+targets:
+  - {id: A, east_m: 300.0, north_m: 0.0, task_gb: 2.0}
+  - {id: B, east_m: 300.0, north_m: 300.0, task_gb: 1.0}
+"""
+
+
+def _run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*SWARMCTL, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture
+def mission_file(tmp_path: Path) -> Path:
+    path = tmp_path / "small.yaml"
+    path.write_text(MISSION)
+    return path
+
+
+@pytest.mark.slow
+def test_run_writes_report_tlog_and_plot(mission_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    done = _run("run", str(mission_file), "--speedup", "200", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "2/2 vehicles completed, 2/2 targets reached" in done.stdout
+    report = json.loads((out / "report.json").read_text())
+    assert report["mission"] == "cli-small" and report["speedup"] == 200.0
+    assert set(report["vehicles"]) == {"1", "2"}
+    for row in report["vehicles"].values():
+        assert {"items_uploaded", "items_reached", "distance_m", "energy_j", "battery_end_pct",
+                "failsafe"} <= set(row)
+        assert row["status"] == "completed" and row["failsafe"] is None
+    assert [t["id"] for t in report["targets"]] == report["route"]
+    assert all(t["reached_s"] > 0 for t in report["targets"])
+    assert report["flown_distance_m"] == pytest.approx(report["planned_distance_m"], rel=0.01)
+    assert (out / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "mission.plan").exists()
+    log = mavutil.mavlink_connection(str(out / "flight.tlog"))
+    sysids = set()
+    while (msg := log.recv_match(type="HEARTBEAT")) is not None:
+        sysids.add(msg.get_srcSystem())
+    assert sysids == {1, 2}
+
+
+@pytest.mark.slow
+def test_ctrl_c_sends_everyone_home_and_still_writes_the_report(mission_file: Path,
+                                                               tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.Popen([*SWARMCTL, "run", str(mission_file), "--speedup", "5", "--out",
+                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "COLUMNS": "200"})
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if "started 2 vehicles" in line:
+            break
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=90)
+    assert proc.returncode == 0, stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["interrupted"] is True
+    for row in report["vehicles"].values():
+        assert row["status"] == "interrupted"
+        assert row["reason"].endswith("landed")
+        assert row["flight_time_s"] is not None
+    assert "interrupted: returning 2 vehicles to launch" in stdout
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    missing = _run("run", str(tmp_path / "nope.yaml"))
+    assert missing.returncode == 2
+    assert "nope.yaml: cannot read file" in missing.stderr
+    assert "Traceback" not in missing.stderr
+    bad_speed = _run("run", str(tmp_path / "x.yaml"), "--speedup", "500")
+    assert bad_speed.returncode == 2
