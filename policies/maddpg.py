@@ -56,12 +56,13 @@ class MADDPGConfig:
     """Capacity of the replay ring buffer, in joint transitions."""
     learning_starts: int = 512
     """Environment steps collected before the first update."""
-    update_every: int = 1
-    """Environment steps between two updates."""
+    update_every: int = 10
+    """Environment steps between two updates (the paper does not say; 10 fits the 15-minute
+    CPU budget: a diffusion update at b = 512 costs ~100-300 ms on one core)."""
     entropy_weight: float = 0.2
     """alpha: the actor maximises E_pi[Q] / std(Q) + alpha H(pi); keeps softmax(x_0) from
     saturating on a wrong action before the critic is right (its gradient would vanish)."""
-    denoise_weight: float = 0.0
+    denoise_weight: float = 0.5
     """Weight of Eq. 29's denoising loss on the batch's best actions (diffusion actor only)."""
     denoise_quantile: float = 0.8
     """Transitions whose reward is above this quantile of the batch count as 'good' for Eq. 29."""

@@ -1,0 +1,191 @@
+"""Judge policies against the oracle on held-out seeded decision states (Section 7.3).
+
+Every method decides in the *same* states: state k is `env.reset(seed=state_seed(seed, k))`
+(seeds far from the training episodes' `seed * 100003 + e`), and each method's joint action is
+scored by `env.evaluate`, which leaves the state unchanged. Utility is U (Eq. 19); its fraction
+of the oracle's is the ratio of the means over the states (U can be negative, so per-state
+ratios are meaningless). The 95 % interval of that fraction is over training seeds (Student t)
+where a learned method has several, else a seeded bootstrap over the states.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from policies.train import EnvSpec
+
+METHODS = ("gdm-maddpg", "maddpg", "maddpg-pp", "greedy", "best-single", "oracle")
+"""The methods of `swarmctl eval --against all`, in table order."""
+
+PolicyFactory = Callable[[Any], Any]
+"""env -> Policy (baselines read the env's exact state; learned policies ignore it)."""
+
+
+def state_seed(seed: int, k: int) -> int:
+    return 10**9 + seed * 10**6 + k
+
+
+@dataclass(frozen=True)
+class Scores:
+    """Per-state results of one policy: arrays of length `states`."""
+
+    utility: np.ndarray
+    aoi_s: np.ndarray
+    completed: np.ndarray
+    energy_variance: np.ndarray
+    """u3 (Eq. 22) after the decision: the spread of the UAVs' remaining energy."""
+    task_gb: np.ndarray
+    """l_q of the target whose data the task comes from (Fig. 8's x-axis)."""
+
+
+def score_states(factories: Mapping[str, list[PolicyFactory]], spec: EnvSpec, states: int,
+                 seed: int) -> dict[str, list[Scores]]:
+    """Every policy (one per training seed, for learned methods) on the same held-out states."""
+    env = spec.make()
+    rows: dict[str, list[list[tuple[float, float, bool, float, float]]]] = {
+        name: [[] for _ in makers] for name, makers in factories.items()}
+    for k in range(states):
+        observations, _ = env.reset(seed=state_seed(seed, k))
+        policies = {name: [make(env) for make in makers] for name, makers in factories.items()}
+        task_gb = float(env.swarm.route[min(env.swarm.leg, len(env.swarm.route) - 1), 2])
+        for name, members in policies.items():
+            for i, policy in enumerate(members):
+                out = env.evaluate(env.decode(policy.act(observations)))
+                rows[name][i].append((out.utility, out.aoi_s, out.completed, out.u3, task_gb))
+    return {name: [Scores(*(np.array(col) for col in zip(*r, strict=True))) for r in runs]
+            for name, runs in rows.items()}
+
+
+T_975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+"""Student t quantile 0.975 for 1..10 degrees of freedom."""
+
+
+def t_975(df: int) -> float:
+    """Student t 0.975 quantile: the table, then 1.96 + 2.4/df (within 0.01 beyond df 10)."""
+    return T_975[df - 1] if df <= len(T_975) else 1.96 + 2.4 / df
+
+
+@dataclass(frozen=True)
+class Summary:
+    utility: float
+    utility_vs_oracle: float
+    ci95: tuple[float, float]
+    aoi_s: float
+    completion_rate: float
+    energy_variance: float
+    seeds: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; a value that does not exist (AoI with no task completed) is null."""
+        out = {"utility": self.utility, "utility_vs_oracle": self.utility_vs_oracle,
+               "ci95": list(self.ci95), "aoi_s": self.aoi_s,
+               "completion_rate": self.completion_rate,
+               "energy_variance": self.energy_variance, "seeds": self.seeds}
+        return {k: None if isinstance(v, float) and np.isnan(v) else v for k, v in out.items()}
+
+
+def summarise(results: Mapping[str, list[Scores]], seed: int = 0,
+              resamples: int = 2000) -> dict[str, Summary]:
+    """Means, fraction of the oracle and its 95 % interval for each method."""
+    oracle = results["oracle"][0].utility
+    oracle_mean = float(oracle.mean())
+    idx = np.random.default_rng(seed).integers(0, len(oracle), size=(resamples, len(oracle)))
+    out = {}
+    for name, runs in results.items():
+        ratios = np.array([r.utility.mean() / oracle_mean for r in runs])
+        if len(runs) > 1:
+            half = t_975(len(runs) - 1) * ratios.std(ddof=1) / np.sqrt(len(runs))
+            ci = (float(ratios.mean() - half), float(ratios.mean() + half))
+        else:
+            boot = runs[0].utility[idx].mean(1) / oracle[idx].mean(1)
+            ci = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+        out[name] = Summary(
+            utility=float(np.mean([r.utility.mean() for r in runs])),
+            utility_vs_oracle=float(ratios.mean()), ci95=ci,
+            aoi_s=float(np.mean([r.aoi_s[r.completed].mean() if r.completed.any() else np.nan
+                                 for r in runs])),
+            completion_rate=float(np.mean([r.completed.mean() for r in runs])),
+            energy_variance=float(np.mean([r.energy_variance.mean() for r in runs])),
+            seeds=len(runs))
+    return out
+
+
+def by_task_size(results: Mapping[str, list[Scores]], bins: int = 4
+                 ) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]]]:
+    """Fig. 8's data: AoI, completion rate and utility per task-size bin (bin centres, GB)."""
+    sizes = results["oracle"][0].task_gb
+    edges = np.quantile(sizes, np.linspace(0, 1, bins + 1))
+    which = np.clip(np.searchsorted(edges, sizes, side="right") - 1, 0, bins - 1)
+    centres = np.array([sizes[which == b].mean() for b in range(bins)])
+    table: dict[str, dict[str, np.ndarray]] = {}
+    for name, runs in results.items():
+        cols: dict[str, list[float]] = {"aoi_s": [], "completion_rate": [], "utility": []}
+        for b in range(bins):
+            m = which == b
+            done = np.concatenate([r.completed[m] for r in runs])
+            aoi = np.concatenate([r.aoi_s[m][r.completed[m]] for r in runs])
+            cols["aoi_s"].append(float(aoi.mean()) if aoi.size else np.nan)
+            cols["completion_rate"].append(float(done.mean()))
+            cols["utility"].append(float(np.mean([r.utility[m].mean() for r in runs])))
+        table[name] = {k: np.array(v) for k, v in cols.items()}
+    return centres, table
+
+
+def plot_task_size(results: Mapping[str, list[Scores]], path: Path) -> None:
+    """Fig. 8: AoI, completion rate and utility versus task size, one line per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    centres, table = by_task_size(results)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, key, label in zip(axes, ("aoi_s", "completion_rate", "utility"),
+                              ("AoI of completed tasks (s)", "task completion rate", "utility U"),
+                              strict=True):
+        for name, cols in table.items():
+            ax.plot(centres, cols[key], marker="o", label=name)
+        ax.set_xlabel("task size at the target (GB)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_curves(runs: Mapping[str, list[Path]], path: Path, title: str,
+                column: str = "reward", window: int = 5) -> None:
+    """Figs. 6 and 7: training curves from episodes.csv, mean over seeds with a min-max band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from policies.train import LOG_NAME, read_log
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for label, dirs in runs.items():
+        curves = [np.array([row[column] for row in read_log(d / LOG_NAME)]) for d in dirs
+                  if (d / LOG_NAME).exists()]
+        if not curves:
+            continue
+        length = min(len(c) for c in curves)
+        smooth = np.array([np.convolve(c[:length], np.ones(window) / window, mode="valid")
+                           for c in curves])
+        x = np.arange(smooth.shape[1]) + window
+        ax.plot(x, smooth.mean(0), label=f"{label} ({len(curves)} runs)")
+        ax.fill_between(x, smooth.min(0), smooth.max(0), alpha=0.2)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(f"episode {column} (moving mean of {window})")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,73 @@
+"""The diffusion actor: schedule values, reverse-chain shapes, gradients through all T steps."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from policies.diffusion import Diffusion, timestep_embedding, vp_schedule
+
+
+def test_vp_schedule_matches_hand_values_for_t2() -> None:
+    s = vp_schedule(2)
+    # alpha_t = exp(-0.1/2 - 0.5 * 9.9 * (2t - 1) / 4)
+    a1, a2 = math.exp(-0.05 - 9.9 / 8), math.exp(-0.05 - 3 * 9.9 / 8)
+    assert s.alphas.tolist() == pytest.approx([a1, a2], rel=1e-6)
+    assert s.betas.tolist() == pytest.approx([1 - a1, 1 - a2], rel=1e-6)
+    assert s.alpha_bars.tolist() == pytest.approx([a1, a1 * a2], rel=1e-6)
+
+
+@pytest.mark.parametrize("steps", [1, 2, 5, 10])
+def test_alpha_bar_T_is_pure_noise_whatever_T(steps: int) -> None:
+    assert float(vp_schedule(steps).alpha_bars[-1]) == pytest.approx(math.exp(-5.05), rel=1e-5)
+
+
+def test_timestep_embedding_is_sin_then_cos() -> None:
+    emb = timestep_embedding(torch.tensor([0, 3]), 4)
+    assert emb.shape == (2, 4)
+    assert emb[0].tolist() == [0.0, 0.0, 1.0, 1.0]
+    assert emb[1, 0].item() == pytest.approx(math.sin(3.0))
+    assert emb[1, 1].item() == pytest.approx(math.sin(3.0 / 100.0))
+
+
+def test_reverse_step_is_eq_28_with_a_known_noise_prediction() -> None:
+    """One step (T = 1) with eps_theta forced to a constant gives Eq. 28 exactly."""
+    torch.manual_seed(0)
+    d = Diffusion(obs_dim=3, action_dim=2, steps=1)
+    for p in d.eps_net.net[-1].parameters():
+        torch.nn.init.zeros_(p)
+    d.eps_net.net[-1].bias.data[:] = torch.tensor([0.5, -1.0])
+    x_T = torch.tensor([[1.0, 2.0]])
+    beta, alpha, abar = d.betas[0], d.alphas[0], d.alpha_bars[0]
+    want = (x_T - beta / torch.sqrt(1 - abar) * torch.tensor([0.5, -1.0])) / torch.sqrt(alpha)
+    assert torch.allclose(d.sample(torch.zeros(1, 3), x_T=x_T), want)
+
+
+def test_critic_gradient_reaches_every_layer_through_the_chain() -> None:
+    torch.manual_seed(0)
+    d = Diffusion(obs_dim=4, action_dim=6, steps=5)
+    x0 = d.sample(torch.randn(8, 4))
+    assert x0.shape == (8, 6)
+    (-x0[:, 2].sum()).backward()  # stands in for -Q
+    grads = [p.grad for p in d.eps_net.parameters()]
+    assert all(g is not None and g.abs().sum() > 0 for g in grads)
+
+
+def test_denoising_loss_falls_when_the_network_learns_the_noise() -> None:
+    """Eq. 29 trained on one fixed x_0 per observation: the eps-prediction error shrinks."""
+    torch.manual_seed(0)
+    d = Diffusion(obs_dim=2, action_dim=3, steps=5, hidden=64)
+    obs = torch.eye(2).repeat(64, 1)
+    first_cut, second_cut = torch.tensor([1.0, -1.0, -1.0]), torch.tensor([-1.0, 1.0, -1.0])
+    x_0 = torch.where(obs[:, :1] > 0, first_cut, second_cut)
+    opt = torch.optim.Adam(d.parameters(), lr=3e-3)
+    first = d.denoising_loss(x_0, obs).item()
+    for _ in range(300):
+        loss = d.denoising_loss(x_0, obs)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert first > 0.5
+    assert d.denoising_loss(x_0, obs).item() < 0.5 * first
