@@ -118,7 +118,7 @@ def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Pa
                       f"{100 * s.ci95[0]:.1f}-{100 * s.ci95[1]:.1f} %", f"{s.aoi_s:.4f}",
                       f"{100 * s.completion_rate:.1f} %", f"{s.energy_variance:.2e}",
                       str(s.seeds))
-    console = Console()
+    console = Console(width=max(Console().width, 110))
     console.print(table)
     console.print(f"wrote {out / 'eval.json'} and plots in {out}", highlight=False)
 

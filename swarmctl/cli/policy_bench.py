@@ -1,0 +1,83 @@
+"""`swarmctl bench policy`: the ablation of T in {1, 2, 5, 10} against the MLP actor."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+VARIANTS = (("mlp", 0), ("diffusion", 1), ("diffusion", 2), ("diffusion", 5), ("diffusion", 10))
+
+
+def decision_ms(policy: object, observations: dict, repeats: int) -> float:
+    """Median wall time of one joint decision (all agents' actions) on one thread."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        policy.act(observations)  # type: ignore[attr-defined]
+        times.append(time.perf_counter() - t0)
+    return 1e3 * sorted(times)[len(times) // 2]
+
+
+@click.command("policy")
+@click.option("--episodes", type=click.IntRange(1), default=5, show_default=True,
+              help="Training episodes per variant (200 steps each).")
+@click.option("--states", type=click.IntRange(2), default=50, show_default=True,
+              help="Held-out states for the end-of-training utility.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--json", "as_json", is_flag=True)
+def policy_bench(episodes: int, states: int, seed: int, as_json: bool) -> None:
+    """Utility vs the oracle after training, ms per update and per decision, per actor."""
+    import numpy as np
+    import torch
+
+    from policies.baselines import OraclePolicy
+    from policies.checkpoint import load_policy
+    from policies.evaluate import score_states, summarise
+    from policies.maddpg import MADDPGConfig
+    from policies.train import EnvSpec, read_log, train
+
+    spec = EnvSpec()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for actor, steps in VARIANTS:
+            out = Path(tmp) / f"{actor}-{steps}"
+            config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1))  # type: ignore[arg-type]
+            train(spec.make, config, episodes, seed, out, algo=actor)
+            log = read_log(out / "episodes.csv")
+            policy = load_policy(out)
+            torch.set_num_threads(1)
+            env = spec.make()
+            observations, _ = env.reset(seed=seed)
+            ms = decision_ms(policy, observations, 200)
+            scores = score_states({"policy": [lambda env, p=policy: p],
+                                   "oracle": [OraclePolicy]}, spec, states, seed)
+            summary = summarise(scores, seed)["policy"]
+            update = [r["update_ms"] for r in log if not np.isnan(r["update_ms"])]
+            rows.append({"actor": "MLP" if actor == "mlp" else f"diffusion T={steps}",
+                         "utility": summary.utility,
+                         "utility_vs_oracle": summary.utility_vs_oracle,
+                         "update_ms": float(np.mean(update)) if update else None,
+                         "decision_ms": ms})
+    if as_json:
+        click.echo(json.dumps({"episodes": episodes, "states": states, "seed": seed,
+                               "rows": rows}, indent=1))
+        return
+    table = Table(title=f"actor ablation: {episodes} episodes of training, {states} held-out "
+                        f"states, N = {spec.n_uavs}, {spec.model}-{spec.input_size}")
+    for col in ("actor", "utility", "vs oracle", "ms/update", "ms/decision"):
+        table.add_column(col, justify="left" if col == "actor" else "right")
+    for r in rows:
+        table.add_row(r["actor"], f"{r['utility']:.4f}", f"{100 * r['utility_vs_oracle']:.1f} %",
+                      "-" if r["update_ms"] is None else f"{r['update_ms']:.1f}",
+                      f"{r['decision_ms']:.3f}")
+    Console(width=max(Console().width, 90)).print(table)
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    bench.add_command(policy_bench)
