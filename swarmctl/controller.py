@@ -17,7 +17,7 @@ import time
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -94,6 +94,8 @@ class FlightRecord:
     start_sim_s: float | None = None
     wall_s: float = 0.0
     interrupted: bool = False
+    dnn: dict[str, Any] | None = None
+    """The DNN stage's summary (`swarmctl.dnn_stage`), when a run had one."""
 
     @property
     def leader(self) -> int:

@@ -74,6 +74,35 @@ class Planner(_Strict):
         return self.processing_rate_gb_per_min * GB / 60.0
 
 
+PROFILED_MODELS = {("yolov5s", 320), ("yolov5s", 640), ("alexnet", 224), ("vgg16", 224)}
+"""(model, input side) pairs with a shipped profile, which the system model needs."""
+
+
+class Bus(_Strict):
+    """The zenoh bus and the DNN tasks run over it (docs/dnn-stage.md)."""
+
+    connect: str | None = None
+    """A zenoh router, `tcp/HOST:PORT`; none = peer mode on loopback (no router)."""
+    model: Literal["yolov5s", "alexnet", "vgg16"] = "yolov5s"
+    """kappa, the DNN every task runs."""
+    input_size: Annotated[int, Field(gt=0)] = 320
+    """Side of the square input tensor."""
+    tasks_per_target: Annotated[int, Field(ge=0, le=100)] = 2
+    """DNN tasks the leader issues from the data collected at each target."""
+
+    @model_validator(mode="after")
+    def _known(self) -> Bus:
+        if (self.model, self.input_size) not in PROFILED_MODELS:
+            known = ", ".join(f"{m}@{s}" for m, s in sorted(PROFILED_MODELS))
+            raise ValueError(f"no profile for {self.model}@{self.input_size}; known: {known}")
+        if self.connect is not None:
+            proto, _, rest = self.connect.partition("/")
+            host, _, port = rest.rpartition(":")
+            if proto != "tcp" or not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError(f"connect {self.connect!r} is not of the form tcp/HOST:PORT")
+        return self
+
+
 class Target(_Strict):
     id: Annotated[str, Field(min_length=1, max_length=64)]
     task_gb: Annotated[float, Field(ge=0, le=1e6)]
@@ -111,6 +140,7 @@ class Mission(_Strict):
     """nu, cruise ground speed."""
     swarm: Swarm
     planner: Planner = Planner()
+    bus: Bus = Bus()
     targets: Annotated[list[Target], Field(min_length=1, max_length=MAX_TARGETS)]
 
     @model_validator(mode="after")
@@ -269,6 +299,8 @@ def to_yaml(mission: Mission, comment: str = "") -> str:
     lines.append(f"speed_mps: {mission.speed_mps!r}")
     lines.append(f"swarm: {_flow(mission.swarm.model_dump())}")
     lines.append(f"planner: {_flow(mission.planner.model_dump())}")
+    if mission.bus != Bus():
+        lines.append(f"bus: {_flow(mission.bus.model_dump(exclude_none=True))}")
     lines.append("targets:")
     for t in mission.targets:
         fields = t.model_dump(exclude_none=True)

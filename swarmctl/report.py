@@ -4,8 +4,8 @@ Times are simulated seconds from the moment the mission was started (`reached_s`
 `duration_s`, `flight_time_s`); `wall_s` and `upload_s` are wall-clock seconds. Distances
 are ground-track lengths in the mission's east/north frame, comparable with the planner's
 `planned_distance_m` (a horizontal tour); climbs and descents are not in them. Energy and
-battery are what each vehicle reports (BATTERY_STATUS, SYS_STATUS). The DNN stage adds its
-own object later; until then there are no DNN figures here.
+battery are what each vehicle reports (BATTERY_STATUS, SYS_STATUS). The DNN stage's summary,
+when the run had one, is the `dnn` object (docs/dnn-stage.md).
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
     leader = record.states[record.leader]
     ends = [s.landed_s for s in record.states.values() if s.landed_s is not None]
     planned = record.route.distance_m
-    return {
+    doc = {
         "schema": SCHEMA,
         "mission": record.mission.name,
         "speedup": speedup,
@@ -77,3 +77,6 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
             for stop in stops.values()
         ],
     }
+    if record.dnn is not None:
+        doc["dnn"] = record.dnn
+    return doc

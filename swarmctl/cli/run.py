@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import signal
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +31,11 @@ def _route(mission: Any, route_file: Path | None) -> Any:
     return import_route(route_file, mission) if route_file else plan(mission)
 
 
-async def _fly(mission: Any, route: Any, opts: Any, console: Console) -> Any:
-    """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up."""
+async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any = None) -> Any:
+    """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up.
+
+    With a DNN stage, every vehicle must be on the bus before the flight starts, and the
+    stage's summary joins the record."""
     from swarmctl.flight_run import execute
     from swarmctl.live_view import LiveView
 
@@ -60,7 +65,18 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console) -> Any:
 
     refresher = loop.create_task(refresh())
     try:
-        return await execute(mission, route, opts, stop=stop, controller_ready=ready)
+        hooks = []
+        if dnn is not None:
+            try:
+                await dnn.stage.wait_ready()
+            except TimeoutError as exc:
+                raise UserError(f"DNN stage: {exc}") from None
+            hooks.append(dnn.stage.on_target)
+        record = await execute(mission, route, opts, hooks=hooks, stop=stop,
+                               controller_ready=ready)
+        if dnn is not None:
+            record.dnn = dnn.stage.summary()
+        return record
     finally:
         refresher.cancel()
         loop.remove_signal_handler(signal.SIGINT)
@@ -87,8 +103,22 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console) -> Any:
               help="Fly this QGC .plan / WPL file's waypoint order instead of planning.")
 @click.option("--battery-wh", type=click.FloatRange(0.01, 10000.0), default=None,
               help="Battery of the embedded vehicles, Wh (default: the vehicles' 100 Wh).")
+@click.option("--processes", is_flag=True,
+              help="One OS process per vehicle (MAVLink endpoint + compute node).")
+@click.option("--connect", default=None, metavar="tcp/HOST:PORT",
+              help="Join this zenoh router instead of peer mode on loopback (overrides the "
+              "mission's bus.connect).")
+@click.option("--policy", default=None,
+              help="Task-assignment policy: greedy, oracle, ... or a checkpoint directory "
+              "(default: greedy until a trained default ships).")
+@click.option("--policy-key", type=click.Path(path_type=Path), default=None,
+              help="HMAC key file that pushed policies must be signed with.")
+@click.option("--dnn/--no-dnn", default=True, show_default=True,
+              help="Run the DNN tasks over the zenoh bus at every target.")
 def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
-            gcs_port: int | None, route_file: Path | None, battery_wh: float | None) -> None:
+            gcs_port: int | None, route_file: Path | None, battery_wh: float | None,
+            processes: bool, connect: str | None, policy: str | None, policy_key: Path | None,
+            dnn: bool) -> None:
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report."""
     from swarmctl.flight_run import RunOptions, write_outputs
     from swarmctl.mission import load_mission
@@ -105,9 +135,22 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     except OSError as exc:
         raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
     console = Console()
+    if processes and attach:
+        raise UserError("--processes starts the vehicles, --attach flies running ones: pick one")
     opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
                       battery_wh=battery_wh, tlog=out / "flight.tlog")
-    record = asyncio.run(_fly(mission, route, opts, console))
+    with contextlib.ExitStack() as stack:
+        stage = None
+        if dnn and mission.bus.tasks_per_target:
+            from swarmctl.dnn_run import DEFAULT_POLICY, BusOptions, DnnRun
+
+            bus = BusOptions(connect=connect or mission.bus.connect,
+                             policy=policy or DEFAULT_POLICY, policy_key=policy_key,
+                             processes=processes)
+            stage = stack.enter_context(DnnRun(mission, route, bus, out))
+        if processes:
+            opts = stack.enter_context(_vehicle_processes(mission, opts, stage))
+        record = asyncio.run(_fly(mission, route, opts, console, stage))
     report = write_outputs(out, record, speedup)
     done = sum(v["status"] == "completed" for v in report["vehicles"].values())
     reached = sum(t["reached_s"] is not None for t in report["targets"])
@@ -119,8 +162,40 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         f" km planned; {duration if duration is None else f'{duration:.1f}'} s simulated in "
         f"{report['wall_s']:.1f} s" + (" (interrupted)" if report["interrupted"] else ""),
         highlight=False)
+    if "dnn" in report:
+        d = report["dnn"]
+        wall, aoi = d["latency_wall_mean_s"], d["aoi_model_mean_s"]
+        console.print(
+            f"DNN ({d['model']}, policy {d['policy']}): {d['completed']}/{d['tasks']} tasks "
+            f"completed, {d['reassigned']} reassigned, {d['lost']} lost; wall latency mean "
+            f"{'-' if wall is None else f'{wall * 1000:.0f} ms'}, modelled AoI mean "
+            f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False)
     console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan (plan.json, "
                   "route.png, mission.plan, mission.waypoints)", highlight=False)
+
+
+@contextlib.contextmanager
+def _vehicle_processes(mission: Any, opts: Any, dnn: Any) -> Iterator[Any]:
+    """Start one process per vehicle on free ports; yield the options that attach to them."""
+    from swarmctl.flight_run import PARKING_SPACING_M, RunOptions, free_udp_port_block
+    from swarmctl.processes import FleetLayout, VehicleProcesses
+    from vehicles_sim.bus.config import free_tcp_endpoint
+
+    n = mission.swarm.vehicles
+    base = opts.base_port or free_udp_port_block(n + 1, opts.host)
+    gcs = opts.gcs_port or base + n
+    o = mission.origin
+    layout = FleetLayout(
+        run=dnn.spec.run if dnn else "no-dnn", vehicles=n, home=(o.lat, o.lon, o.alt_m),
+        spacing_m=PARKING_SPACING_M, speedup=opts.speedup, offboard_base_port=base,
+        gcs_port=gcs, hub=dnn.hub if dnn else free_tcp_endpoint(),
+        router=bool(dnn and dnn.opts.connect),
+        model=mission.bus.model, input_size=mission.bus.input_size,
+        policy_key=dnn.opts.policy_key if dnn else None,
+        params=(f"BATT_CAP_WH={opts.battery_wh}",) if opts.battery_wh else ())
+    with VehicleProcesses(layout):
+        yield RunOptions(speedup=opts.speedup, attach=True, base_port=base, gcs_port=gcs,
+                         tlog=opts.tlog, host=opts.host)
 
 
 def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:

@@ -1,0 +1,118 @@
+"""Sets up the DNN stage of one `swarmctl run`: the leader's session, policy and vehicles.
+
+The leader's decision maker runs in the `swarmctl run` process (the leader's onboard
+computer): its peer session is the hub every vehicle links to (or it is a client of a
+router), it holds the leader's `PolicySlot` and answers pushes for vehicle 0. In-process
+runs add the vehicles' compute nodes here (`InProcessFleet`); with `--processes` they are
+the vehicle processes. `bus.json` in the output directory tells `swarmctl policy` where the
+run is.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from swarmctl.dnn_stage import DnnStage, Notify
+from swarmctl.dnn_tasks import TaskStream
+from swarmctl.errors import UserError
+from swarmctl.mission import Mission
+from swarmctl.route import Route
+
+DEFAULT_POLICY = "greedy"
+"""The policy a run decides with. Switch to "default" (the trained GDM-MADDPG checkpoint
+of `policies.checkpoint`) once `policies/pretrained/gdm-maddpg` ships."""
+BUS_FILE = "bus.json"
+
+
+def run_name(mission: Mission) -> str:
+    """The mission's name as one key chunk (`[A-Za-z0-9_.-]+`)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", mission.name).strip("-") or "run"
+
+
+def make_policy(name: str, env: Any) -> Any:
+    """A baseline by name (it reads the env's exact state), else a checkpoint directory."""
+    from policies.baselines import BASELINES
+
+    if name in BASELINES:
+        return BASELINES[name](env)
+    from policies.checkpoint import load_policy
+
+    try:
+        return load_policy(name)
+    except FileNotFoundError as exc:
+        raise UserError(f"--policy {name}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class BusOptions:
+    connect: str | None = None
+    """A router's endpoint; None = peer mode on loopback with this process as the hub."""
+    policy: str = DEFAULT_POLICY
+    policy_key: Path | None = None
+    processes: bool = False
+
+
+class DnnRun:
+    """Context manager: the stage, ready to hook into the controller, and its teardown."""
+
+    def __init__(self, mission: Mission, route: Route, opts: BusOptions, out: Path,
+                 notify: Notify | None = None):
+        self.mission, self.route, self.opts, self.out = mission, route, opts, out
+        self.notify = notify or (lambda line: None)
+        self._stack = ExitStack()
+        self.stage: DnnStage | None = None
+        self.hub = ""
+
+    def __enter__(self) -> DnnRun:
+        from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
+        from vehicles_sim.bus.policy_msg import PolicySlot, load_key
+        from vehicles_sim.bus.session import open_session
+        from vehicles_sim.compute.actor_weights import policy_from_weights
+        from vehicles_sim.compute.fleet import InProcessFleet
+        from vehicles_sim.compute.policy_agent import PolicyAgent
+        from vehicles_sim.compute.vehicle import BUILTIN_VERSION, DnnSpec
+
+        m, o = self.mission, self.opts
+        try:
+            key = load_key(o.policy_key) if o.policy_key else None
+            self.hub = o.connect or free_tcp_endpoint()
+            config = client_config(self.hub) if o.connect else peer_config(self.hub)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+        spec = DnnSpec(run_name(m), m.swarm.vehicles, m.bus.model, m.bus.input_size)
+        self.spec, self.key = spec, key
+        session = open_session(config)
+        self._stack.callback(session.close)
+        stream = TaskStream(self.route, m.swarm.vehicles, m.speed_mps, spec.model,
+                            spec.input_size)
+        slot = PolicySlot(BUILTIN_VERSION, make_policy(o.policy, stream.env))
+        agent = PolicyAgent(session, spec.run, 0, slot, key, *spec.shapes,
+                            build=policy_from_weights)
+        self._stack.callback(agent.close)
+        if not o.processes:
+            fleet = InProcessFleet(spec, range(m.swarm.vehicles), self.hub, key,
+                                   router=o.connect is not None)
+            self._stack.callback(fleet.close)
+        stage = DnnStage(session, spec, stream, slot, tasks_per_target=m.bus.tasks_per_target,
+                         policy_name=o.policy, notify=self.notify)
+        stage.resend_policy = lambda: agent.accepted
+        self._stack.callback(stage.close)  # before the fleet: its tokens' goodbyes are no news
+        self.stage = stage
+        self._write_bus_file()
+        return self
+
+    def _write_bus_file(self) -> None:
+        try:
+            (self.out / BUS_FILE).write_text(json.dumps(
+                {"run": self.spec.run, "connect": self.hub,
+                 "router": self.opts.connect is not None}) + "\n")
+        except OSError as exc:
+            raise UserError(f"{self.out}: cannot write {BUS_FILE} ({exc.strerror})") from None
+
+    def __exit__(self, *exc: object) -> None:
+        self._stack.close()

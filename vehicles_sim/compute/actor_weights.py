@@ -1,0 +1,61 @@
+"""A trained actor as the weights of a policy message, and back into a `Policy`.
+
+The bus's policy message carries one safetensors file (signed with the metadata). The
+actor's own description (`policy.json`: actor kind, widths, agent order) travels inside that
+file's safetensors metadata, so a vehicle rebuilds exactly the network that was trained,
+from signed bytes only: no pickle, no file outside the message.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+from safetensors.torch import load, load_file, save
+
+from policies.policy import Policy
+
+POLICY_JSON = "policy.json"
+"""The safetensors metadata entry holding the checkpoint's `policy.json` text."""
+
+
+Shape = tuple[int, ...]
+
+
+def checkpoint_weights(directory: str | Path) -> tuple[bytes, str, Shape, Shape]:
+    """A policy checkpoint directory (or a shipped name) as message weights.
+
+    Returns the safetensors bytes, the architecture name and the observation / action shapes
+    a vehicle checks before it swaps.
+    """
+    from policies.checkpoint import POLICY_WEIGHTS, read_policy_meta, resolve_policy_dir
+
+    meta = read_policy_meta(directory)
+    tensors = load_file(str(resolve_policy_dir(directory) / POLICY_WEIGHTS))
+    data = save(tensors, metadata={POLICY_JSON: meta.to_json()})
+    return data, meta.config.actor, (meta.obs_dim,), (meta.n_actions,)
+
+
+def _metadata(data: bytes) -> dict[str, str]:
+    """The `__metadata__` of a safetensors file: an 8-byte header length, then JSON."""
+    (length,) = struct.unpack_from("<Q", data)
+    header = json.loads(data[8 : 8 + length])
+    return header.get("__metadata__") or {}
+
+
+def policy_from_weights(data: bytes) -> Policy:
+    """Rebuild the actor a checkpoint described and load its weights (verified bytes only)."""
+    from policies.actors import make_actor
+    from policies.checkpoint import PolicyMeta
+    from policies.maddpg import ActorPolicy
+
+    text = _metadata(data).get(POLICY_JSON)
+    if text is None:
+        raise ValueError(f"the weights carry no {POLICY_JSON} metadata")
+    meta = PolicyMeta.from_json(text)
+    cfg = meta.config
+    actor = make_actor(cfg.actor, meta.obs_dim + len(meta.agents), meta.n_actions,
+                       hidden=cfg.hidden, steps=cfg.diffusion_steps)
+    actor.load_state_dict(load(data))
+    return ActorPolicy(actor, meta.agents)

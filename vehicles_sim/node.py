@@ -1,0 +1,80 @@
+"""`python -m vehicles_sim.node`: one whole vehicle in its own OS process.
+
+Its MAVLink autopilot endpoint (as `python -m vehicles_sim --index i`) plus, on the zenoh
+bus, its compute node, policy agent and liveliness token (`vehicles_sim.compute.vehicle`).
+Prints `ready` on stdout once both are up; runs until SIGTERM or SIGINT. `swarmctl run
+--processes` starts one per vehicle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from vehicles_sim.swarm import Swarm, SwarmConfig
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--index", type=int, required=True, help="vehicle index i (sysid i+1)")
+    p.add_argument("--vehicles", type=int, required=True, help="N, the swarm's size")
+    p.add_argument("--run", required=True, help="the run's name on the bus")
+    p.add_argument("--speedup", type=float, default=1.0)
+    p.add_argument("--home", required=True, help="LAT,LON,ALT of vehicle 0's home")
+    p.add_argument("--spacing", type=float, default=5.0, help="metres between homes")
+    p.add_argument("--offboard-port", type=int, required=True, help="base port: i sends to +i")
+    p.add_argument("--gcs-port", type=int, required=True)
+    p.add_argument("--param", action="append", default=[], help="NAME=VALUE")
+    p.add_argument("--listen", help="peer mode: this vehicle's tcp/127.0.0.1:PORT")
+    p.add_argument("--connect", action="append", default=[],
+                   help="peer endpoints to link to, or with --router the router")
+    p.add_argument("--router", action="store_true", help="be a client of the --connect router")
+    p.add_argument("--model", default="yolov5s")
+    p.add_argument("--input-size", type=int, default=320)
+    p.add_argument("--policy-key", type=Path, default=None)
+    p.add_argument("--no-policy-agent", action="store_true",
+                   help="the leader: its policy lives with the decision maker in swarmctl run")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    from vehicles_sim import runner
+    from vehicles_sim.bus.config import client_config, peer_config
+    from vehicles_sim.bus.policy_msg import load_key
+    from vehicles_sim.bus.session import open_session
+    from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
+
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format=f"vehicle {args.index}: %(levelname)s %(message)s")
+    lat, lon, alt = runner.parse_home(args.home)
+    swarm = Swarm(SwarmConfig(
+        vehicles=1, first_index=args.index, speedup=args.speedup, home=(lat, lon, alt),
+        spacing_m=args.spacing, offboard_base_port=args.offboard_port,
+        gcs_port=args.gcs_port, listen_base_port=0, params=runner.parse_params(args.param)))
+    spec = DnnSpec(args.run, args.vehicles, args.model, args.input_size)
+    key = load_key(args.policy_key) if args.policy_key else None
+    config = (client_config(args.connect[0]) if args.router
+              else peer_config(args.listen, args.connect))
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    session = open_session(config)
+    swarm.start()
+    compute = VehicleCompute(session, spec, args.index, {args.model: spec.build_model()}, key,
+                             policy_agent=not args.no_policy_agent)
+    print("ready", flush=True)
+    try:
+        stop.wait()
+    finally:
+        compute.close()
+        session.close()
+        swarm.stop()
+
+
+if __name__ == "__main__":
+    main()
