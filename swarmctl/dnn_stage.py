@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import statistics
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -102,6 +103,8 @@ class DnnStage:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._pending: dict[str, TaskRun] = {}
         self._dead: set[int] = set()
+        """Vehicles whose token is gone; written on zenoh's thread, read on the loop."""
+        self._lock = threading.Lock()
         self._submitter = Submitter(self.session)
         self._results = declare_subscriber(self.session, keys.result(self.spec.run, LEADER),
                                            self._on_result)
@@ -145,18 +148,21 @@ class DnnStage:
                 self._lose(run, f"no result within {self.task_timeout_s:g} s")
 
     def _alive(self) -> set[int]:
-        return set(range(self.spec.n_uavs)) - self._dead
+        with self._lock:
+            return set(range(self.spec.n_uavs)) - self._dead
 
     def _decide(self, task: Task) -> tuple[Assignment, Assignment, int]:
         """(plan, what to run, version): the policy on the task's state without the dead."""
         env = self.stream.env
         assert env.swarm is not None
-        env.swarm.decision = self.stream.without(task, self._dead)
+        alive = self._alive()
+        dead = set(range(self.spec.n_uavs)) - alive
+        env.swarm.decision = self.stream.without(task, dead)
         actions, version = self.slot.decide(lambda policy: policy.act(task.observations))
-        plan = self.stream.decide(task, actions, self._dead)
+        plan = self.stream.decide(task, actions, dead)
         ran = self.stream.score(env.swarm.decision, plan).executed
         if not ran.uavs:
-            ran = self.stream.best_single(env.swarm.decision, self._alive()) or ran
+            ran = self.stream.best_single(env.swarm.decision, alive) or ran
         return plan, ran, version
 
     def _dispatch(self, task: Task) -> TaskRun | None:
@@ -205,12 +211,22 @@ class DnnStage:
         self.notify(f"task {run.name} lost: {reason}")
 
     def _on_leave(self, vehicle: int) -> None:
-        at = time.time()
-        self._call(self._vehicle_left, vehicle, at)
+        """zenoh's thread: the vehicle is dead from now on; its pending tasks move on the loop."""
+        with self._lock:
+            self.events.append(VehicleEvent(vehicle, "left", time.time()))
+            self._dead.add(vehicle)
+        self._call(self._vehicle_left, vehicle)
 
     def _on_join(self, vehicle: int) -> None:
-        at = time.time()
-        self._call(self._vehicle_joined, vehicle, at)
+        with self._lock:
+            if vehicle not in self._dead:
+                return
+            self._dead.discard(vehicle)
+            self.events.append(VehicleEvent(vehicle, "rejoined", time.time()))
+        self.notify(f"vehicle {vehicle} rejoined the bus")
+        message = self.resend_policy()
+        if message is not None:  # it missed pushes while down (the bus keeps no queue)
+            self._policy_pub.put(message)
 
     def _call(self, fn: Callable[..., None], *args: object) -> None:
         """Hand a zenoh-thread event to the loop; none is left once the run has ended."""
@@ -218,9 +234,7 @@ class DnnStage:
         if loop is not None and not loop.is_closed():
             loop.call_soon_threadsafe(fn, *args)
 
-    def _vehicle_left(self, vehicle: int, at: float) -> None:
-        self.events.append(VehicleEvent(vehicle, "left", at))
-        self._dead.add(vehicle)
+    def _vehicle_left(self, vehicle: int) -> None:
         hit = [r for r in self._pending.values() if vehicle in r.ran.uavs]
         self.notify(f"vehicle {vehicle} left the bus; re-planning {len(hit)} pending tasks")
         for run in hit:
@@ -237,16 +251,6 @@ class DnnStage:
             self._lose(run, "no live follower left to re-plan it on")
         else:
             self._send(run)
-
-    def _vehicle_joined(self, vehicle: int, at: float) -> None:
-        if vehicle not in self._dead:
-            return
-        self._dead.discard(vehicle)
-        self.events.append(VehicleEvent(vehicle, "rejoined", at))
-        self.notify(f"vehicle {vehicle} rejoined the bus")
-        message = self.resend_policy()
-        if message is not None:  # it missed pushes while down (the bus keeps no queue)
-            self._policy_pub.put(message)
 
     def summary(self) -> dict[str, Any]:
         """The report's `dnn` object."""

@@ -1,0 +1,140 @@
+"""`swarmctl policy push|status`: hot-swap a policy into a running swarm, list versions."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from swarmctl.errors import UserError
+
+DEFAULT_BUS_FILE = Path("out/run/bus.json")
+
+
+def _where(bus_file: Path, run: str | None, connect: str | None) -> tuple[str, str, bool]:
+    """(run, endpoint, is a router) from the options, else from the run's bus.json."""
+    if connect is not None and run is not None:
+        return run, connect, True
+    try:
+        saved = json.loads(bus_file.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise UserError(f"{bus_file}: cannot read the run's bus file ({exc}); pass --run and "
+                        "--connect, or --bus-file of a running `swarmctl run`") from None
+    return run or saved["run"], connect or saved["connect"], (
+        connect is not None or bool(saved.get("router")))
+
+
+def _session(endpoint: str, router: bool) -> Any:
+    """A client of the router, or a peer linked to the run's hub on loopback."""
+    from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
+    from vehicles_sim.bus.session import open_session
+
+    try:
+        config = (client_config(endpoint) if router
+                  else peer_config(free_tcp_endpoint(), [endpoint]))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return open_session(config)
+
+
+_bus_options = [
+    click.option("--run", default=None, help="The run's name on the bus (default: bus.json's)."),
+    click.option("--connect", default=None, metavar="tcp/HOST:PORT",
+                 help="A zenoh router (or the run's hub) to reach the vehicles through."),
+    click.option("--bus-file", type=click.Path(path_type=Path), default=DEFAULT_BUS_FILE,
+                 show_default=True, help="bus.json that `swarmctl run` wrote in its --out."),
+    click.option("--json", "as_json", is_flag=True, help="Print JSON."),
+]
+
+
+def bus_options(fn: Any) -> Any:
+    for option in reversed(_bus_options):
+        fn = option(fn)
+    return fn
+
+
+def _print(acks: dict[int, Any], title: str, as_json: bool) -> None:
+    if as_json:
+        click.echo(json.dumps({str(v): {"running": a.running, "pushed": a.pushed,
+                                        "reason": a.reason} for v, a in sorted(acks.items())}))
+        return
+    table = Table(title=title)
+    for col in ("vehicle", "running version", "refused"):
+        table.add_column(col, justify="right")
+    for vehicle, ack in sorted(acks.items()):
+        table.add_row(str(vehicle), str(ack.running), ack.reason or "")
+    Console().print(table)
+
+
+@click.group("policy")
+def policy() -> None:
+    """Hot-swap the task-assignment policy of a running swarm over zenoh."""
+
+
+@policy.command("push")
+@click.argument("checkpoint", type=click.Path(path_type=Path))
+@click.option("--key", "key_file", type=click.Path(path_type=Path), required=True,
+              help="HMAC key file, the one the run was started with (--policy-key).")
+@click.option("--version", type=click.IntRange(1), default=None,
+              help="Version to push (default: one above the highest running).")
+@click.option("--timeout", type=click.FloatRange(0.1, 600), default=10.0, show_default=True,
+              help="Seconds to wait for every vehicle's ack.")
+@bus_options
+def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
+         run: str | None, connect: str | None, bus_file: Path, as_json: bool) -> None:
+    """Sign CHECKPOINT (a policy directory) and swap it into every vehicle of the run."""
+    from vehicles_sim.bus.policy_msg import PolicyMeta, load_key, sign
+    from vehicles_sim.compute.actor_weights import checkpoint_weights
+    from vehicles_sim.compute.policy_push import Pusher, discover
+
+    try:
+        key = load_key(key_file)
+        weights, arch, obs, act = checkpoint_weights(checkpoint)
+    except (ValueError, FileNotFoundError) as exc:
+        raise UserError(str(exc)) from None
+    run, endpoint, router = _where(bus_file, run, connect)
+    session = _session(endpoint, router)
+    try:
+        status = discover(session, run)
+        if not status:
+            raise UserError(f"no vehicle of run {run!r} answered at {endpoint}")
+        version = version or max(a.running for a in status.values()) + 1
+        pusher = Pusher(session, run)
+        acks, took = pusher.push(sign(PolicyMeta(version, arch, obs, act), weights, key),
+                                 version, set(status), timeout)
+        pusher.close()
+    finally:
+        session.close()
+    _print(acks, f"policy version {version} to run {run}: last ack after {took * 1000:.0f} ms",
+           as_json)
+    refused = {v: a.reason for v, a in acks.items() if a.reason}
+    silent = sorted(set(status) - set(acks))
+    if refused or silent:
+        parts = [f"vehicle {v} refused ({why})" for v, why in sorted(refused.items())]
+        parts += [f"vehicle {v} did not ack" for v in silent]
+        raise UserError(f"version {version}: " + "; ".join(parts))
+
+
+@policy.command("status")
+@bus_options
+def status(run: str | None, connect: str | None, bus_file: Path, as_json: bool) -> None:
+    """List the policy version every vehicle of the run is deciding with."""
+    from vehicles_sim.compute.policy_push import discover
+
+    run, endpoint, router = _where(bus_file, run, connect)
+    session = _session(endpoint, router)
+    try:
+        acks = discover(session, run)
+    finally:
+        session.close()
+    if not acks:
+        raise UserError(f"no vehicle of run {run!r} answered at {endpoint}")
+    _print(acks, f"policy versions of run {run}", as_json)
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    app.add_command(policy)

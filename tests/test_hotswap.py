@@ -1,0 +1,70 @@
+"""Hot-swap into a running swarm over zenoh: a good push is swapped and acked by every
+vehicle and decides the next tasks; a tampered one is refused and the old one decides on."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from swarmctl.cli import app
+from swarmctl.dnn_run import BusOptions, DnnRun
+from swarmctl.planner.routes import plan
+from tests.dnn_helpers import demo_mission, reached, write_checkpoint
+from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
+from vehicles_sim.bus.policy_msg import PolicyMeta, sign
+from vehicles_sim.bus.session import open_session
+from vehicles_sim.compute.actor_weights import checkpoint_weights
+from vehicles_sim.compute.policy_push import Pusher
+
+pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")
+KEY = b"hot-swap test key 0123456789"
+
+
+def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
+    key_file = tmp_path / "policy.key"
+    key_file.write_bytes(KEY + b"\n")
+    mission = demo_mission()
+    with DnnRun(mission, plan(mission), BusOptions(policy_key=key_file), tmp_path) as dnn:
+        stage = dnn.stage
+        assert stage is not None
+        obs, act = dnn.spec.shapes
+
+        async def fly(target: str) -> None:
+            await stage.wait_ready()
+            await stage.on_target(reached(mission, target))
+
+        asyncio.run(fly("T1"))
+        ckpt = write_checkpoint(tmp_path / "ckpt", mission.swarm.vehicles, obs[0], act[0])
+        runner = CliRunner()
+        pushed = runner.invoke(app, ["policy", "push", str(ckpt), "--key", str(key_file),
+                                     "--bus-file", str(tmp_path / "bus.json"), "--json"])
+        assert pushed.exit_code == 0, pushed.output
+        acks = json.loads(pushed.output.splitlines()[-1])
+        assert acks == {str(v): {"running": 1, "pushed": 1, "reason": None} for v in range(4)}
+        asyncio.run(fly("T2"))
+
+        weights, arch, _, _ = checkpoint_weights(ckpt)
+        good = sign(PolicyMeta(2, arch, obs, act), weights, KEY)
+        tampered = good[:-100] + bytes([good[-100] ^ 1]) + good[-99:]
+        session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub]))
+        pusher = Pusher(session, dnn.spec.run)
+        refused, _ = pusher.push(tampered, 2, set(range(4)), timeout_s=5, resend_s=5)
+        assert {v: (a.running, a.reason) for v, a in refused.items()} == {
+            v: (1, "bad-signature") for v in range(4)}
+        pusher.close()
+        session.close()
+        asyncio.run(fly("T3"))
+
+        status = runner.invoke(app, ["policy", "status", "--bus-file",
+                                     str(tmp_path / "bus.json"), "--json"])
+        assert status.exit_code == 0, status.output
+        assert {v: s["running"] for v, s in json.loads(status.output).items()} == {
+            str(v): 1 for v in range(4)}
+        summary = stage.summary()
+    assert summary["policy_versions"] == {"0": 2, "1": 4}
+    assert [r["policy_version"] for r in summary["per_task"]] == [0, 0, 1, 1, 1, 1]
+    assert summary["completed"] == summary["tasks"] == 6 and summary["lost"] == 0
