@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import click
@@ -56,16 +59,74 @@ def codec_section(rounds: int) -> Section:
     return Section("Tensor codec between two OS processes on loopback", columns, rows, notes)
 
 
-SECTIONS: dict[str, Callable[[int], Section]] = {"codec": codec_section}
-"""The bench's tables by name. The later rows of issue 7 join here as "split" (one YOLOv5s
-task over 1, 2, 4, 8 follower processes against one whole process) and "hotswap" (push to
-the last ack with 8 vehicles)."""
+SPLIT_COUNTS = (1, 2, 4, 8)
+SPLIT_TARGET_PCT = 10.0
+"""Bus plus codec overhead under 10 % of the compute time at 640 split four ways (issue 7)."""
+HOTSWAP_TARGET_MS = 200.0
+
+
+@contextmanager
+def _fleet(n: int) -> Iterator[Any]:
+    """`n` follower processes with policy agents, keyed with the bench's own key."""
+    from vehicles_sim.compute.bench import KEY, Fleet
+
+    with tempfile.TemporaryDirectory() as tmp:
+        key_file = Path(tmp) / "policy.key"
+        key_file.write_bytes(KEY)
+        fleet = Fleet(n, key_file)
+        try:
+            yield fleet
+        finally:
+            fleet.close()
+
+
+def split_section(rounds: int) -> Section:
+    """One YOLOv5s@640 task over 1, 2, 4, 8 follower processes against it whole here."""
+    from vehicles_sim.compute.bench import split_rows
+
+    with _fleet(max(SPLIT_COUNTS)) as fleet:
+        rows = split_rows(fleet, SPLIT_COUNTS, rounds)
+    four = next(r for r in rows if r["followers"] == 4)
+    met = four["overhead_pct"] < SPLIT_TARGET_PCT
+    notes = [f"median of {rounds} rounds after a warm-up; cuts at equal FLOPs shares; "
+             "overhead = split latency - whole latency (bus, codec and the per-process runs)",
+             f"4-way overhead {four['overhead_pct']:.1f} % of compute (target under "
+             f"{SPLIT_TARGET_PCT:g} %): {'met' if met else 'MISSED'}"]
+    columns = {"setup": "setup", "cuts": "cuts", "latency_ms": "latency ms",
+               "overhead_ms": "overhead ms", "overhead_pct": "overhead %"}
+    return Section("One YOLOv5s@640 task split over follower processes", columns, rows, notes)
+
+
+def hotswap_section(rounds: int) -> Section:
+    """Signed push to the last ack of 8 follower processes and the leader."""
+    from vehicles_sim.compute.bench import hotswap_rows
+
+    with _fleet(8) as fleet:
+        rows = hotswap_rows(fleet, rounds)
+    row = rows[0]
+    met = row["swap_max_ms"] < HOTSWAP_TARGET_MS and row["lost"] == row["mixed"] == 0
+    notes = [f"{rounds} pushes while the leader decides in a loop; every decision checked "
+             "against the policy of the version it reports",
+             f"slowest swap {row['swap_max_ms']:.0f} ms, {row['lost']} lost, {row['mixed']} "
+             f"mixed (target under {HOTSWAP_TARGET_MS:g} ms, 0, 0): "
+             f"{'met' if met else 'MISSED'}"]
+    columns = {"vehicles": "vehicles", "pushes": "pushes", "swap_p50_ms": "p50 ms",
+               "swap_max_ms": "max ms", "decisions": "decisions", "lost": "lost",
+               "mixed": "mixed"}
+    return Section("Policy hot-swap: push to the last ack", columns, rows, notes)
+
+
+SECTIONS: dict[str, Callable[[int], Section]] = {
+    "codec": codec_section, "split": split_section, "hotswap": hotswap_section}
+"""The bench's tables by name."""
 
 
 def _cell(key: str, value: Any) -> str:
     if key == "vs_raw_zenoh":
         return f"{value:+.1%}"
     if isinstance(value, float):
+        if key.endswith("_pct"):
+            return f"{value:+.1f}"
         return f"{value:,.3f}" if key.endswith("_ms") else f"{value:,.0f}"
     return str(value)
 

@@ -18,6 +18,7 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 import zenoh
@@ -153,20 +154,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--connect", action="append", default=[])
     parser.add_argument("--model", action="append", default=[],
                         help="NAME:INPUT_SIZE:SEED, e.g. yolov5s:640:0")
+    parser.add_argument("--policy-key", type=Path, default=None,
+                        help="also run a policy agent (the first --model sets its shapes)")
+    parser.add_argument("--vehicles", type=int, default=0, help="N, with --policy-key")
     args = parser.parse_args(argv)
     models = {}
     for spec in args.model:
         name, size, seed = spec.split(":")
         models[name] = build_model(name, int(size), int(seed))
     session = open_session(peer_config(args.listen, args.connect))
-    node = ComputeNode(session, args.run, args.vehicle, models)
-    token = declare_alive(session, args.run, args.vehicle)
+    if args.policy_key is not None:
+        from vehicles_sim.bus.policy_msg import load_key
+        from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
+
+        name, size, seed = args.model[0].split(":")
+        spec = DnnSpec(args.run, args.vehicles, name, int(size), int(seed))
+        vehicle = VehicleCompute(session, spec, args.vehicle, models, load_key(args.policy_key))
+        close = vehicle.close
+    else:
+        node = ComputeNode(session, args.run, args.vehicle, models)
+        token = declare_alive(session, args.run, args.vehicle)
+
+        def close() -> None:
+            token.undeclare()
+            node.close()
     print("ready", flush=True)
     try:
         threading.Event().wait()
     finally:
-        token.undeclare()
-        node.close()
+        close()
         session.close()
 
 
