@@ -11,7 +11,7 @@ from pettingzoo.test import parallel_api_test
 
 from policies import system_model as sm
 from policies.baselines import BestSinglePolicy, OraclePolicy
-from policies.env import SwarmEnv
+from policies.env import SwarmEnv, observe
 from policies.env.scenario import EnvConfig
 from policies.system_model import SystemConfig
 
@@ -33,12 +33,47 @@ def test_spaces_match_the_documented_interface() -> None:
     obs, _ = env.reset(seed=0)
     assert env.possible_agents == [f"uav_{i}" for i in range(9)]
     assert env.n_actions == 26 and set(env.action_dims.values()) == {26}
-    assert env.obs_dim == 6 + 7 * 9
+    assert env.obs_dim == 6 + 11 * 9 + 9 * 9
     for agent, o in obs.items():
         assert o.shape == (env.obs_dim,) and o.dtype == np.float32
         assert np.all(np.abs(o) < 10.0), "observations are scaled to O(1)"
         assert env.observation_space(agent).contains(o)
     assert env.decode({"uav_3": 4, "uav_1": 9}).split_points == (4, 9)
+
+
+def test_observation_carries_each_link_and_follows_its_rate() -> None:
+    """The link block holds W_0 / r_uv / tau_t per (sender, receiver); halving one rate
+    doubles exactly that entry and leaves every other feature alone."""
+    env = SwarmEnv()
+    env.reset(seed=5)
+    swarm = env.swarm
+    n = 9
+    d = swarm.decision
+    link_at = 6 + 10 * n  # l, kappa, l_done, tau; 3N; 3N positions; 2 target; 4N additions
+    before = observe(swarm, 0)
+    want = d.task.cut_bits[0] / d.rate_bps[1, 2] / d.deadline_s
+    assert before[0, link_at + 1 * n + 2] == pytest.approx(min(want, 5.0), rel=1e-6)
+    assert before[0, link_at + 1 * n + 1] == 0.0  # no link to itself
+    rate = d.rate_bps.copy()
+    rate[1, 2] /= 2.0
+    swarm.decision = replace(d, rate_bps=rate)
+    after = observe(swarm, 0)
+    changed = np.flatnonzero(np.any(after != before, axis=0))
+    assert changed.tolist() == [link_at + 1 * n + 2]
+    assert after[0, changed[0]] == pytest.approx(min(2.0 * want, 5.0), rel=1e-6)
+    assert np.array_equal(after[:, -n:], np.eye(n, dtype=np.float32))
+
+
+def test_observation_tracks_compute_time_and_return_energy() -> None:
+    env = SwarmEnv()
+    env.reset(seed=6)
+    d = env.swarm.decision
+    o = observe(env.swarm, 0)[3]
+    n = 9
+    base = 6 + 6 * n
+    assert o[base + n:base + 2 * n] == pytest.approx(d.return_energy_j / d.battery_j, rel=1e-6)
+    compute = np.minimum(d.task.cum_cycles[-1] / d.compute_hz / d.deadline_s, 5.0)
+    assert o[base + 3 * n:base + 4 * n] == pytest.approx(compute, rel=1e-6)
 
 
 def rollout(env: SwarmEnv, seed: int, steps: int) -> list[tuple]:

@@ -5,6 +5,7 @@ See docs/system-model.md for the interface (agents, spaces, decoding) and the ca
 
 from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import DecisionState, Outcome, StageTable, execute
+from policies.env.observation import observation_dim, observe
 from policies.env.scenario import EnvConfig, Route
 from policies.env.swarm_env import SwarmEnv
 
@@ -18,4 +19,6 @@ __all__ = [
     "StageTable",
     "SwarmEnv",
     "execute",
+    "observation_dim",
+    "observe",
 ]

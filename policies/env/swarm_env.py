@@ -18,6 +18,7 @@ from pettingzoo import ParallelEnv
 from policies import system_model as sm
 from policies.env.assignment import Assignment
 from policies.env.decision import DecisionState, Outcome, execute
+from policies.env.observation import observation_dim, observe
 from policies.env.scenario import EnvConfig, Route, Swarm, load_profiles, random_route
 
 
@@ -41,7 +42,7 @@ class SwarmEnv(ParallelEnv):
         self.possible_agents = [f"uav_{i}" for i in range(n)]
         self.agents: list[str] = []
         self.n_actions = max(len(p.blocks) for p in self.profiles) + 1
-        self.obs_dim = 6 + 7 * n
+        self.obs_dim = observation_dim(n)
         self.action_dims = {a: self.n_actions for a in self.possible_agents}
         self._action_space = spaces.Discrete(self.n_actions)
         self._observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
@@ -122,34 +123,10 @@ class SwarmEnv(ParallelEnv):
         return sm.reward(indiv, sm.group_reward(outcome.u2, outcome.u3, w), w)
 
     def _observations(self, l_completed: int) -> dict[str, np.ndarray]:
-        """Eq. 32 per agent, scaled to O(1): l_t, kappa_t, l_completed, tau_t, then per UAV
-        remaining energy e_t, free memory m_t and queue backlog (the t_await an agent would
-        face; our addition), positions P_t relative to the leader, the next target relative
-        to the leader, and the agent's one-hot index."""
-        swarm = self.swarm
-        assert swarm is not None
-        c, s, d = self.config, self.config.system, swarm.decision
-        n = s.n_uavs
-        pos = swarm.positions()
-        radius = c.formation_radius_m[1]
-        target = (swarm.leg_end() - pos[0, :2]) / c.area_m
-        shared = np.concatenate(
-            [
-                [
-                    swarm.data_bytes / (c.task_bytes_per_gb * s.task_gb[1]),
-                    swarm.kappa / max(len(self.profiles) - 1, 1),
-                    l_completed / (self.n_actions - 1),
-                    d.deadline_s / s.deadline_s[1],
-                ],
-                d.energy_left_j / d.battery_j,
-                d.free_memory_bytes / s.memory_bytes[1],
-                d.backlog_s / s.deadline_s[1],
-                ((pos - pos[0]) / radius).ravel(),
-                target,
-            ]
-        ).astype(np.float32)
-        eye = np.eye(n, dtype=np.float32)
-        return {a: np.concatenate([shared, eye[i]]) for i, a in enumerate(self.agents)}
+        """Each agent's row of `observe` (Eq. 32 plus what the oracle needs, O(1) scaled)."""
+        assert self.swarm is not None
+        rows = observe(self.swarm, l_completed)
+        return {a: rows[i] for i, a in enumerate(self.agents)}
 
     def render(self) -> Any:
         return None
