@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -36,13 +37,26 @@ def test_mavproxy_loads_lists_and_flies_auto(tmp_path):
         port = swarm.addresses[0][1]
         # MAVProxy's --cmd runs before the first heartbeat: the vehicle listens and MAVProxy
         # connects out (udpout), so the upload is not lost; `repeat` spaces the later steps.
-        subprocess.run(
-            ["timeout", "5", str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}",
+        # MAVProxy never exits by itself: wait (bounded) for the saved list and AUTO, then stop
+        # it, so a slow start on a loaded machine is not mistaken for a failure.
+        proc = subprocess.Popen(
+            [str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}",
              "--target-system=1", "--target-component=1", "--no-state", "--non-interactive",
              "--cmd=wp load in.txt; repeat add 1 wp list; repeat add 2 wp save out.txt; "
              "repeat add 2 mode auto"],
-            cwd=tmp_path, capture_output=True, text=True, timeout=30, check=False)
+            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         model = swarm.vehicles[0].model
+        out = tmp_path / "out.txt"
+        try:
+            deadline = time.monotonic() + 45.0
+            while time.monotonic() < deadline and not (
+                model.mode == CopterMode.AUTO and out.exists()
+                and len(out.read_text().splitlines()) == len(WPL.splitlines())
+            ):
+                time.sleep(0.2)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
         stored = [(item.command, item.lat, item.lon, item.z) for item in model.mission]
         mode = model.mode
     sent, listed = rows(WPL), rows((tmp_path / "out.txt").read_text())
