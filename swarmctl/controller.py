@@ -201,10 +201,23 @@ class Controller:
         self.notify(f"started {len(self.flying)} vehicles")
 
     async def _start_one(self, link: SwarmLink, sysid: int) -> None:
-        """Start one vehicle; the leader's accepted start is time 0 of the report."""
-        await link.start(sysid)
+        """Start one vehicle; the leader's accepted start is time 0 of the report.
+
+        On a lossy link every acknowledgement may be lost while the vehicle flies: at
+        speed-up 100 it can fly the whole mission during MAVSDK's retries, and a late retry
+        is then refused. What the vehicle does decides: armed in AUTO, or airborne, is started.
+        """
+        state = self.record.states[sysid]
+        try:
+            await link.start(sysid)
+        except LinkError as exc:
+            if state.took_off_s is None and not (state.armed and state.mode == "AUTO"):
+                raise
+            self.notify(f"vehicle {sysid}: start not acknowledged ({exc.reason}), but it flies")
         if sysid == self.record.leader:
-            self.record.start_sim_s = self.record.states[sysid].sim_now(time.monotonic())
+            known = [t for t in (state.sim_now(time.monotonic()), state.took_off_s)
+                     if t is not None]
+            self.record.start_sim_s = min(known, default=None)
 
     async def _follow(self, stop: asyncio.Event) -> None:
         """Watch until every started vehicle has landed, gone silent, or time ran out."""

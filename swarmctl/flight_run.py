@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import json
 import socket
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -89,8 +89,12 @@ def _ports(mission: Mission, opts: RunOptions) -> tuple[dict[int, int], int]:
 async def execute(mission: Mission, route: Route, opts: RunOptions,
                   hooks: Sequence[TargetHook] = (), notify: Notify | None = None,
                   stop: asyncio.Event | None = None,
-                  controller_ready: Any = None) -> FlightRecord:
-    """Fly `route` with the embedded vehicles (or attached ones) and return the record."""
+                  controller_ready: Callable[[Controller], None] | None = None
+                  ) -> FlightRecord:
+    """Fly `route` with the embedded vehicles (or attached ones) and return the record.
+
+    `controller_ready` sees the controller before it flies (the live view reads its record).
+    """
     from vehicles_sim.swarm import Swarm, SwarmConfig
 
     plans = upload_plans(build_missions(route, mission), route, mission)

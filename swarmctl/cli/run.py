@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import json
 import signal
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -262,10 +263,12 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
                                "highest_faithful_speedup": best}, indent=2))
         return
     table = Table(title=f"swarmctl bench run: {mission.name}, {len(route.stops)} targets, "
-                  f"{mission.swarm.vehicles} vehicles (embedded, MAVLink over UDP)")
-    for col in ("speed-up", "completed", "wall s", "sim s", "sim vs slowest %", "upload s (all)",
-                "planned km", "flown km", "flown/planned", "faithful"):
+                  f"{mission.swarm.vehicles} vehicles, MAVLink over UDP")
+    for col in ("speed-up", "done", "wall s", "sim s", "sim vs 1st %", "upload s",
+                "plan km", "flown km", "flown/plan", "faithful"):
         table.add_column(col, justify="right")
+    table.caption = ("upload s: all vehicles, first upload to last verified read-back; faithful:"
+                     " all done, flown/plan and sim s within 2 % of 1 and of the first row")
     for r in rows:
         table.add_row(f"{r['speedup']:g}", f"{r['completed']}/{r['vehicles']}",
                       f"{r['wall_s']:.1f}", f"{r['sim_s']:.1f}" if r["sim_s"] else "-",
@@ -273,7 +276,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
                       else "-", f"{r['upload_s']:.3f}", f"{r['planned_km']:.3f}",
                       f"{r['flown_km']:.3f}", f"{r['flown_over_planned']:.4f}",
                       "yes" if r["faithful"] else "no")
-    console = Console()
+    console = Console() if sys.stdout.isatty() else Console(width=120)
     console.print(table)
     console.print(f"highest faithful speed-up: {best:g}" if best else "no speed-up was faithful",
                   highlight=False)
