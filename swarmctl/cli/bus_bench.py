@@ -25,6 +25,8 @@ CODEC_TARGET = 0.15
 class Section:
     """One table of the bench: a title, its rows as plain dicts and lines under it."""
 
+    key: str
+    """The table's name in `--json`."""
     title: str
     columns: dict[str, str]
     """Row key -> column header, in display order."""
@@ -36,10 +38,18 @@ def _size_label(n: int) -> str:
     return f"{n >> 20} MB" if n >= 1 << 20 else f"{n >> 10} KB"
 
 
-def codec_section(rounds: int) -> Section:
+@dataclass(frozen=True)
+class BenchOptions:
+    rounds: int
+    threads: int
+    """torch intra-op threads in every process that runs the model (0: torch's default)."""
+
+
+def codec_section(opts: BenchOptions) -> list[Section]:
     """TCP socket, raw zenoh bytes and our tensor codec at 64 KB, 1 MB and 8 MB."""
     from vehicles_sim.bus.bench import LABELS, WINDOW, measure_codec, rows_as_dicts
 
+    rounds = opts.rounds
     rows = rows_as_dicts(measure_codec(list(CODEC_SIZES), rounds=rounds))
     raw = {r["payload_bytes"]: r["throughput_mb_s"] for r in rows
            if r["transport"] == LABELS["raw"]}
@@ -56,7 +66,8 @@ def codec_section(rounds: int) -> Section:
                "vs_raw_zenoh": "vs bytes"}
     notes.insert(0, f"one way, {WINDOW} in flight, median of {rounds} rounds; "
                     "RTT: payload out, 1-byte ack back")
-    return Section("Tensor codec between two OS processes on loopback", columns, rows, notes)
+    return [Section("codec", "Tensor codec between two OS processes on loopback", columns,
+                    rows, notes)]
 
 
 SPLIT_COUNTS = (1, 2, 4, 8)
@@ -66,42 +77,60 @@ HOTSWAP_TARGET_MS = 200.0
 
 
 @contextmanager
-def _fleet(n: int) -> Iterator[Any]:
+def _fleet(n: int, threads: int = 0) -> Iterator[Any]:
     """`n` follower processes with policy agents, keyed with the bench's own key."""
     from vehicles_sim.compute.bench import KEY, Fleet
 
     with tempfile.TemporaryDirectory() as tmp:
         key_file = Path(tmp) / "policy.key"
         key_file.write_bytes(KEY)
-        fleet = Fleet(n, key_file)
+        fleet = Fleet(n, key_file, threads)
         try:
             yield fleet
         finally:
             fleet.close()
 
 
-def split_section(rounds: int) -> Section:
+def split_section(opts: BenchOptions) -> list[Section]:
     """One YOLOv5s@640 task over 1, 2, 4, 8 follower processes against it whole here."""
     from vehicles_sim.compute.bench import split_rows
 
-    with _fleet(max(SPLIT_COUNTS)) as fleet:
-        rows = split_rows(fleet, SPLIT_COUNTS, rounds)
+    with _fleet(max(SPLIT_COUNTS), opts.threads) as fleet:
+        rows, profile = split_rows(fleet, SPLIT_COUNTS, opts.rounds, opts.threads)
     four = next(r for r in rows if r["followers"] == 4)
     met = four["overhead_pct"] < SPLIT_TARGET_PCT
-    notes = [f"median of {rounds} rounds after a warm-up; cuts at equal FLOPs shares; "
-             "overhead = split latency - whole latency (bus, codec and the per-process runs)",
+    threads = f"{opts.threads} torch thread(s)" if opts.threads else "torch's default threads"
+    notes = [f"median of {opts.rounds} rounds after 2 warm-up rounds; {threads} in every "
+             "process; cuts at equal FLOPs shares; compute: Σ stage compute, each stage "
+             "timed in its process",
+             "overhead = end-to-end - Σ compute (bus, codec, hand-offs), % of Σ compute; "
+             "vs whole % = end-to-end vs whole (the old definition)",
              f"4-way overhead {four['overhead_pct']:.1f} % of compute (target under "
              f"{SPLIT_TARGET_PCT:g} %): {'met' if met else 'MISSED'}"]
-    columns = {"setup": "setup", "cuts": "cuts", "latency_ms": "latency ms",
-               "overhead_ms": "overhead ms", "overhead_pct": "overhead %"}
-    return Section("One YOLOv5s@640 task split over follower processes", columns, rows, notes)
+    columns = {"setup": "setup", "cuts": "cuts", "whole_ms": "whole ms",
+               "compute_ms": "Σ compute ms", "latency_ms": "end-to-end ms",
+               "overhead_ms": "overhead ms", "overhead_pct": "overhead %",
+               "vs_whole_pct": "vs whole %"}
+    profile_notes = [
+        "hop: sender's compute end (leader: its submit) to the frame's callback = encode, "
+        "shm write, put, transfer; copy: that encode + shm write timed in this process",
+        "decode: to_bytes + decode; wait: decoded to the worker's start (leader: to its "
+        "main thread)"]
+    profile_columns = {"stage": "stage", "in_mb": "in MB", "hop_ms": "hop ms",
+                       "copy_ms": "copy ms", "decode_ms": "decode ms", "wait_ms": "wait ms",
+                       "compute_ms": "compute ms"}
+    return [Section("split", "One YOLOv5s@640 task split over follower processes", columns,
+                    rows, notes),
+            Section("split_profile", "Where the 4-way split's time goes (medians)",
+                    profile_columns, profile, profile_notes)]
 
 
-def hotswap_section(rounds: int) -> Section:
+def hotswap_section(opts: BenchOptions) -> list[Section]:
     """Signed push to the last ack of 8 follower processes and the leader."""
     from vehicles_sim.compute.bench import hotswap_rows
 
-    with _fleet(8) as fleet:
+    rounds = opts.rounds
+    with _fleet(8, opts.threads) as fleet:
         rows = hotswap_rows(fleet, rounds)
     row = rows[0]
     met = row["swap_max_ms"] < HOTSWAP_TARGET_MS and row["lost"] == row["mixed"] == 0
@@ -113,10 +142,10 @@ def hotswap_section(rounds: int) -> Section:
     columns = {"vehicles": "vehicles", "pushes": "pushes", "swap_p50_ms": "p50 ms",
                "swap_max_ms": "max ms", "decisions": "decisions", "lost": "lost",
                "mixed": "mixed"}
-    return Section("Policy hot-swap: push to the last ack", columns, rows, notes)
+    return [Section("hotswap", "Policy hot-swap: push to the last ack", columns, rows, notes)]
 
 
-SECTIONS: dict[str, Callable[[int], Section]] = {
+SECTIONS: dict[str, Callable[[BenchOptions], list[Section]]] = {
     "codec": codec_section, "split": split_section, "hotswap": hotswap_section}
 """The bench's tables by name."""
 
@@ -124,7 +153,11 @@ SECTIONS: dict[str, Callable[[int], Section]] = {
 def _cell(key: str, value: Any) -> str:
     if key == "vs_raw_zenoh":
         return f"{value:+.1%}"
+    if value is None:
+        return "-"
     if isinstance(value, float):
+        if key == "in_mb":
+            return f"{value:.2f}"
         if key.endswith("_pct"):
             return f"{value:+.1f}"
         return f"{value:,.3f}" if key.endswith("_ms") else f"{value:,.0f}"
@@ -134,7 +167,8 @@ def _cell(key: str, value: Any) -> str:
 def _print(section: Section, console: Console) -> None:
     table = Table(title=section.title)
     for header in section.columns.values():
-        table.add_column(header, justify="left" if header == "transport" else "right")
+        table.add_column(header, justify="left" if header in ("transport", "setup", "stage")
+                         else "right")
     for row in section.rows:
         table.add_row(*(_cell(k, row[k]) for k in section.columns))
     console.print(table)
@@ -148,17 +182,24 @@ def _print(section: Section, console: Console) -> None:
               help="Run only these tables (default: all).")
 @click.option("--rounds", type=int, default=5, show_default=True,
               help="Measured rounds per cell; the median round is reported.")
-def bus_bench(as_json: bool, only: tuple[str, ...], rounds: int) -> None:
+@click.option("--threads", type=int, default=1, show_default=True,
+              help="torch threads in every process that runs the model (0: torch's default). "
+              "The same in the whole-model baseline and the followers, so the split compares "
+              "like with like.")
+def bus_bench(as_json: bool, only: tuple[str, ...], rounds: int, threads: int) -> None:
     """Throughput and latency of the zenoh bus between real OS processes on loopback."""
     if rounds < 1:
         raise UserError(f"--rounds must be at least 1, got {rounds}")
-    sections = {name: SECTIONS[name](rounds) for name in (only or SECTIONS)}
+    if threads < 0:
+        raise UserError(f"--threads must be 0 (torch's default) or more, got {threads}")
+    opts = BenchOptions(rounds, threads)
+    sections = [s for name in (only or SECTIONS) for s in SECTIONS[name](opts)]
     if as_json:
-        click.echo(json.dumps({name: {"rows": s.rows, "notes": s.notes}
-                               for name, s in sections.items()}, indent=2))
+        click.echo(json.dumps({s.key: {"rows": s.rows, "notes": s.notes} for s in sections},
+                              indent=2))
         return
     console = Console()
-    for section in sections.values():
+    for section in sections:
         _print(section, console)
 
 

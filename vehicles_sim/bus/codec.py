@@ -4,11 +4,14 @@ Layout of one frame (little endian):
 
     magic "SWTF" | version u8 | flags u8 (0) | reserved u16 (0) | header length u32
     header: UTF-8 JSON {"task", "stage", "cut", "tensors": [{"name", "dtype", "shape",
-            "offset", "nbytes"}, ...]}
+            "offset", "nbytes"}, ...], optional "trace": [{"vehicle", "arrived", "decoded",
+            "started", "computed"}, ...]}
     tensor data, each tensor starting at a 64-byte aligned offset from the frame start
 
 A frame holds a dict of named tensors because some cuts (YOLOv5s' skip connections) pass
-several tensors to the next stage. Decoding returns read-only views on the received bytes
+several tensors to the next stage. The trace holds one entry per pipeline stage that ran
+before the frame was sent, so the result tells the leader what each stage's compute took and
+where the time between stages went. Decoding returns read-only views on the received bytes
 (`torch.frombuffer`, no copy): clone a tensor before writing into it.
 """
 
@@ -53,6 +56,28 @@ class CodecError(ValueError):
 
 
 @dataclass(frozen=True)
+class StageTrace:
+    """Wall-clock instants (`time.time()`, s) of one stage on its vehicle.
+
+    Comparable across processes on one host only. arrived: the frame's callback began;
+    decoded: `to_bytes` and decode done; started/computed: around the model's blocks.
+    """
+
+    vehicle: int
+    arrived: float
+    decoded: float
+    started: float
+    computed: float
+
+    @property
+    def compute_s(self) -> float:
+        return self.computed - self.started
+
+
+_TRACE_FIELDS = ("arrived", "decoded", "started", "computed")
+
+
+@dataclass(frozen=True)
 class TensorFrame:
     """The tensors crossing one cut of task `task` after pipeline stage `stage`."""
 
@@ -60,6 +85,8 @@ class TensorFrame:
     stage: int
     cut: str
     tensors: Mapping[str, torch.Tensor]
+    trace: tuple[StageTrace, ...] = ()
+    """The stages that ran before this cut, in pipeline order."""
 
 
 def _align(n: int) -> int:
@@ -80,7 +107,11 @@ def _layout(frame: TensorFrame) -> tuple[bytes, list[tuple[torch.Tensor, int, in
         placed.append((tensor, nbytes))
     # Offsets depend on the header's length, which depends on the offsets' digits: the data
     # starts after the header as it would be with 13-digit offsets, an upper bound.
-    draft = {"task": frame.task, "stage": frame.stage, "cut": frame.cut, "tensors": specs}
+    draft: dict[str, Any] = {"task": frame.task, "stage": frame.stage, "cut": frame.cut,
+                             "tensors": specs}
+    if frame.trace:
+        draft["trace"] = [{"vehicle": t.vehicle} | {f: getattr(t, f) for f in _TRACE_FIELDS}
+                          for t in frame.trace]
     for spec in specs:
         spec["offset"] = 1 << 40
     data_start = _align(_PREFIX.size + len(json.dumps(draft, separators=(",", ":"))))
@@ -148,6 +179,19 @@ def _decode_tensor(data: bytes, spec: Any, data_start: int) -> tuple[str, torch.
     return name, flat.view(shape)
 
 
+def _decode_trace(header: dict[str, Any]) -> tuple[StageTrace, ...]:
+    entries = header.get("trace", [])
+    if not isinstance(entries, list):
+        raise CodecError(f"tensor frame trace must be a list, got {entries!r}")
+    trace = []
+    for entry in entries:
+        if not isinstance(entry, dict):
+            raise CodecError(f"trace entry must be an object, got {entry!r}")
+        times = [_field(entry, f, float) for f in _TRACE_FIELDS]
+        trace.append(StageTrace(_field(entry, "vehicle", int), *times))
+    return tuple(trace)
+
+
 def decode_tensors(data: bytes) -> TensorFrame:
     """Parse and validate a frame; tensors are read-only views on `data` (no copy)."""
     if len(data) < _PREFIX.size:
@@ -175,4 +219,5 @@ def decode_tensors(data: bytes) -> TensorFrame:
     if len(tensors) != len(specs):
         raise CodecError("tensor frame repeats a tensor name")
     return TensorFrame(task=_field(header, "task", str), stage=_field(header, "stage", int),
-                       cut=_field(header, "cut", str), tensors=tensors)
+                       cut=_field(header, "cut", str), tensors=tensors,
+                       trace=_decode_trace(header))

@@ -4,9 +4,11 @@
 agent); the leader's side runs in the calling process. Split: one YOLOv5s task cut at equal
 shares of its FLOPs (the shipped profile) over k followers, publish to result, against the
 same model run whole in this process; the rounds interleave, so load from other processes
-hits every row alike. Hot-swap: from the first put of a signed policy to the last ack of
-every follower and the leader, while the leader keeps deciding from its slot; each decision
-is checked to come from exactly the policy of the version it reports.
+hits every row alike. Each stage times its own compute inside its process and the trace
+comes back with the result, so the bus and codec's share is measured, not inferred.
+Hot-swap: from the first put of a signed policy to the last ack of every follower and the
+leader, while the leader keeps deciding from its slot; each decision is checked to come
+from exactly the policy of the version it reports.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,11 +30,12 @@ from policies.env.assignment import Assignment
 from policies.profile import load_profile
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg
-from vehicles_sim.bus.codec import decode_tensors
+from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.policy_msg import PolicyMeta, PolicySlot, sign
 from vehicles_sim.bus.session import declare_publisher, declare_subscriber, open_session
+from vehicles_sim.bus.shm import ShmTensorEncoder
 from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
 
@@ -53,16 +56,20 @@ def even_cuts(n_stages: int) -> tuple[int, ...]:
 
 
 class Fleet:
-    """`n` follower processes (vehicles 1..n) linked to this process's hub session."""
+    """`n` follower processes (vehicles 1..n) linked to this process's hub session.
 
-    def __init__(self, n: int, key_file: Path):
+    `threads` > 0 sets torch's intra-op threads in every follower (0: torch's default).
+    """
+
+    def __init__(self, n: int, key_file: Path, threads: int = 0):
         self.hub = free_tcp_endpoint()
         self.session = open_session(peer_config(self.hub))
         self.procs = [subprocess.Popen(
             [sys.executable, "-m", "vehicles_sim.compute.node", "--run", RUN,
              "--vehicle", str(v), "--listen", free_tcp_endpoint(), "--connect", self.hub,
              "--model", f"{MODEL}:{SIZE}:0", "--policy-key", str(key_file),
-             "--vehicles", str(n + 1)], stdout=subprocess.PIPE, text=True)
+             "--vehicles", str(n + 1), "--threads", str(threads)],
+            stdout=subprocess.PIPE, text=True)
             for v in range(1, n + 1)]
         for proc in self.procs:
             assert proc.stdout is not None
@@ -88,49 +95,166 @@ class Fleet:
         self.session.close()
 
 
-def _timed(fn: Callable[[], None]) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
+@dataclass(frozen=True)
+class SplitRun:
+    """One task run split: the leader's instants (`time.time()`) and the stages' trace."""
+
+    submitted: float
+    """Just before the assignments and the input frame were put."""
+    arrived: float
+    """The result's callback began."""
+    decoded: float
+    done: float
+    """The leader's main thread had the result."""
+    trace: tuple[StageTrace, ...]
+
+    @property
+    def latency_s(self) -> float:
+        return self.done - self.submitted
+
+    @property
+    def compute_s(self) -> float:
+        """Σ stage compute: what the followers spent in the model's blocks."""
+        return sum(t.compute_s for t in self.trace)
 
 
-def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int) -> list[dict[str, Any]]:
-    """Median end-to-end wall latency of one task over k followers, and run whole here."""
-    from policies.models import build_model
+def _median(values: list[float]) -> float:
+    return statistics.median(values) if values else float("nan")
 
-    model = build_model(MODEL, SIZE, 0)
-    image = torch.rand(1, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(0))
-    got: queue.Queue[str] = queue.Queue()
-    sub = declare_subscriber(fleet.session, keys.result(RUN, 0),
-                             lambda s: got.put(decode_tensors(s.payload.to_bytes()).task))
-    submitter = Submitter(fleet.session)
 
-    def split(k: int, tag: str) -> None:
+def copy_cost_s(encoder: ShmTensorEncoder, frame: TensorFrame, reps: int = 5) -> float:
+    """Median time to encode `frame` into a shared-memory chunk here (both sender copies)."""
+    times = []
+    for _ in range(reps + 1):
+        start = time.perf_counter()
+        encoder.encode(frame)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times[1:])
+
+
+class Splitter:
+    """Runs one YOLOv5s task over followers 1..k from the fleet's hub and times it."""
+
+    def __init__(self, fleet: Fleet, image: torch.Tensor, model: Any):
+        self._model, self._state = model, model.initial_state(image)
+        self._got: queue.Queue[tuple[TensorFrame, float, float]] = queue.Queue()
+        self._sub = declare_subscriber(fleet.session, keys.result(RUN, 0), self._on_result)
+        self._submitter = Submitter(fleet.session)
+
+    def _on_result(self, sample: Any) -> None:
+        arrived = time.time()
+        frame = decode_tensors(sample.payload.to_bytes())
+        self._got.put((frame, arrived, time.time()))
+
+    def run(self, k: int, tag: str) -> SplitRun:
         msg = AssignmentMsg.of(Assignment(tuple(range(1, k + 1)), even_cuts(k)), run=RUN,
                                task=tag, model=MODEL, deadline_s=1.0, issued_at=time.time(),
                                policy_version=0)
-        submitter.submit(msg, model.initial_state(image))
-        if got.get(timeout=120) != tag:
-            raise RuntimeError(f"result of another task than {tag}")
+        submitted = time.time()
+        self._submitter.submit(msg, self._state)
+        frame, arrived, decoded = self._got.get(timeout=120)
+        done = time.time()
+        if frame.task != tag or len(frame.trace) != k:
+            raise RuntimeError(f"result of task {frame.task} with {len(frame.trace)} stages, "
+                               f"expected {tag} with {k}")
+        return SplitRun(submitted, arrived, decoded, done, frame.trace)
 
-    times: dict[str, list[float]] = {"whole": []} | {str(k): [] for k in counts}
-    for r in range(rounds + 1):  # round 0 warms every follower up and is not counted
-        whole = _timed(lambda: model(image))
-        spent = {str(k): _timed(lambda k=k, r=r: split(k, f"r{r}k{k}")) for k in counts}
-        if r:
-            times["whole"].append(whole)
-            for k, t in spent.items():
-                times[k].append(t)
-    sub.undeclare()
-    base = statistics.median(times["whole"])
+    def cut_states(self, k: int) -> list[dict[str, torch.Tensor]]:
+        """The tensors crossing each cut of the k-way split, the input first, the output last."""
+        states, state, start = [self._state], self._state, 0
+        for stop in even_cuts(k):
+            state = self._model.run(start, stop, state)
+            states.append(state)
+            start = stop
+        return states
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int, threads: int = 0,
+               warmup: int = 2) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The split table and, for the 4-way split (else the largest k), where its time goes.
+
+    Per k: whole-in-this-process latency, Σ stage compute (each stage timed inside its
+    process), end-to-end split latency, overhead = end-to-end − Σ compute (bus, codec,
+    hand-offs) as % of Σ compute, and the old definition (end-to-end vs whole). `warmup`
+    rounds run every slice and the whole model before the clock counts; `threads` > 0 sets
+    torch's threads here as the fleet was started with.
+    """
+    from policies.models import build_model
+
+    if threads:
+        torch.set_num_threads(threads)
+    model = build_model(MODEL, SIZE, 0)
+    image = torch.rand(1, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(0))
+    splitter = Splitter(fleet, image, model)
+    whole: list[float] = []
+    runs: dict[int, list[SplitRun]] = {k: [] for k in counts}
+    try:
+        for r in range(warmup + rounds):
+            start = time.perf_counter()
+            model(image)
+            took = time.perf_counter() - start
+            done = {k: splitter.run(k, f"r{r}k{k}") for k in counts}
+            if r >= warmup:
+                whole.append(took)
+                for k, run in done.items():
+                    runs[k].append(run)
+        profiled = 4 if 4 in counts else max(counts)
+        profile = _profile_rows(runs[profiled], splitter.cut_states(profiled), profiled)
+    finally:
+        splitter.close()
+    base = _median(whole)
     rows = [{"setup": "whole, in this process", "followers": 0, "cuts": "-",
-             "latency_ms": base * 1e3, "overhead_ms": 0.0, "overhead_pct": 0.0}]
+             "whole_ms": base * 1e3, "compute_ms": base * 1e3, "latency_ms": base * 1e3,
+             "overhead_ms": 0.0, "overhead_pct": 0.0, "vs_whole_pct": 0.0}]
     for k in counts:
-        t = statistics.median(times[str(k)])
-        rows.append({"setup": f"split over {k} processes", "followers": k,
+        e2e = _median([run.latency_s for run in runs[k]])
+        comp = _median([run.compute_s for run in runs[k]])
+        over = _median([run.latency_s - run.compute_s for run in runs[k]])
+        rows.append({"setup": f"split over {k}", "followers": k,
                      "cuts": ",".join(map(str, even_cuts(k)[:-1])) or "-",
-                     "latency_ms": t * 1e3, "overhead_ms": (t - base) * 1e3,
-                     "overhead_pct": 100.0 * (t - base) / base})
+                     "whole_ms": base * 1e3, "compute_ms": comp * 1e3, "latency_ms": e2e * 1e3,
+                     "overhead_ms": over * 1e3, "overhead_pct": 100.0 * over / comp,
+                     "vs_whole_pct": 100.0 * (e2e - base) / base})
+    return rows, profile
+
+
+def _profile_rows(runs: list[SplitRun], states: list[dict[str, torch.Tensor]],
+                  k: int) -> list[dict[str, Any]]:
+    """Per stage (and the leader last): the hop into it, decode, hand-off and compute.
+
+    hop: from the sender's compute end (the leader's submit for stage 1) to the frame's
+    callback: encode, shared-memory write, put and transfer. copy: the sender's encode and
+    shared-memory write of the same tensors, timed here. decode: `to_bytes` and decode.
+    wait: decoded to the worker's start (the leader: to its main thread).
+    """
+    cuts, encoder = (0, *even_cuts(k)), ShmTensorEncoder()
+    rows = []
+    for j in range(k + 1):
+        stage = j < k
+
+        def hop(run: SplitRun, j: int = j) -> float:
+            sent = run.submitted if j == 0 else run.trace[j - 1].computed
+            return (run.trace[j].arrived if j < k else run.arrived) - sent
+
+        def part(run: SplitRun, j: int = j) -> tuple[float, float, float]:
+            if j < k:
+                t = run.trace[j]
+                return t.decoded - t.arrived, t.started - t.decoded, t.compute_s
+            return run.decoded - run.arrived, run.done - run.decoded, float("nan")
+
+        frame = TensorFrame("profile", j, str(cuts[j]), states[j])
+        nbytes = sum(t.numel() * t.element_size() for t in states[j].values())
+        rows.append({
+            "stage": f"{j + 1}: blocks {cuts[j]}-{cuts[j + 1]}" if stage else "leader: result",
+            "in_mb": nbytes / 1e6,
+            "hop_ms": _median([hop(run) for run in runs]) * 1e3,
+            "copy_ms": copy_cost_s(encoder, frame) * 1e3,
+            "decode_ms": _median([part(run)[0] for run in runs]) * 1e3,
+            "wait_ms": _median([part(run)[1] for run in runs]) * 1e3,
+            "compute_ms": _median([part(run)[2] for run in runs]) * 1e3 if stage else None})
     return rows
 
 
@@ -212,9 +336,9 @@ def main() -> None:
     with tempfile.NamedTemporaryFile() as key:
         key.write(KEY)
         key.flush()
-        fleet = Fleet(8, Path(key.name))
+        fleet = Fleet(8, Path(key.name), threads=1)
         try:
-            print(json.dumps({"split": split_rows(fleet, (1, 2, 4, 8), 3),
+            print(json.dumps({"split": split_rows(fleet, (1, 2, 4, 8), 3, threads=1),
                               "hotswap": hotswap_rows(fleet, 5)}, indent=1))
         finally:
             fleet.close()

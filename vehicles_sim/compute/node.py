@@ -6,7 +6,8 @@ split_points[k]] (Eq. 12) on the real tensors of the cut and sends the tensors c
 last cut to the next UAV, or, at the last stage, to the leader's result key. Frames may
 arrive before their assignment (assignments travel at a higher priority, but on their own
 queue), so they wait for it. The model runs on a worker thread: zenoh's callback threads
-only decode and queue.
+only decode and queue. Each stage appends its `StageTrace` to the frame it sends on, so the
+result carries every stage's compute wall time to the leader.
 """
 
 from __future__ import annotations
@@ -27,12 +28,15 @@ from policies.env.assignment import LEADER
 from policies.models import SplitModel
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg, decode_assignment, encode_assignment
-from vehicles_sim.bus.codec import TensorFrame, decode_tensors, encode_tensors
+from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
 from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.session import declare_publisher, declare_subscriber
 from vehicles_sim.bus.shm import ShmTensorEncoder
 
 log = logging.getLogger(__name__)
+
+Received = tuple[TensorFrame, float, float]
+"""A decoded frame with the instants it arrived and was decoded (`time.time()`)."""
 
 
 @dataclass(frozen=True)
@@ -54,8 +58,8 @@ class ComputeNode:
         self._models = models
         self._lock = threading.Lock()
         self._assignments: dict[str, AssignmentMsg] = {}
-        self._early: dict[str, TensorFrame] = {}
-        self._work: queue.Queue[tuple[AssignmentMsg, TensorFrame] | None] = queue.Queue()
+        self._early: dict[str, Received] = {}
+        self._work: queue.Queue[tuple[AssignmentMsg, Received] | None] = queue.Queue()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._encoder = ShmTensorEncoder()
         self.records: list[StageRecord] = []
@@ -74,20 +78,22 @@ class ComputeNode:
         if self.vehicle not in msg.uavs:
             raise ValueError(f"task {msg.task}: vehicle {self.vehicle} is not in {msg.uavs}")
         with self._lock:
-            frame = self._early.pop(msg.task, None)
-            if frame is None:
+            got = self._early.pop(msg.task, None)
+            if got is None:
                 self._assignments[msg.task] = msg
-        if frame is not None:
-            self._work.put((msg, frame))
+        if got is not None:
+            self._work.put((msg, got))
 
     def _on_tensor(self, sample: zenoh.Sample) -> None:
+        arrived = time.time()
         frame = decode_tensors(sample.payload.to_bytes())
+        got = (frame, arrived, time.time())
         with self._lock:
             msg = self._assignments.pop(frame.task, None)
             if msg is None:
-                self._early[frame.task] = frame
+                self._early[frame.task] = got
         if msg is not None:
-            self._work.put((msg, frame))
+            self._work.put((msg, got))
 
     def _serve(self) -> None:
         while (item := self._work.get()) is not None:
@@ -96,22 +102,24 @@ class ComputeNode:
             except Exception:
                 log.exception("vehicle %d: stage of task %s failed", self.vehicle, item[0].task)
 
-    def _run_stage(self, msg: AssignmentMsg, frame: TensorFrame) -> None:
+    def _run_stage(self, msg: AssignmentMsg, got: Received) -> None:
+        frame, arrived, decoded = got
         start, stop = msg.blocks_of(self.vehicle)
         stage = msg.stage_of(self.vehicle)
         if frame.stage != stage or frame.cut != str(start):
             raise ValueError(f"task {msg.task}: got stage {frame.stage} at cut {frame.cut}, "
                              f"vehicle {self.vehicle} runs stage {stage} from cut {start}")
-        began = time.perf_counter()
+        began = time.time()
         out = self._models[msg.model].run(start, stop, dict(frame.tensors))
-        self.records.append(StageRecord(msg.task, (start, stop), time.perf_counter() - began))
+        trace = StageTrace(self.vehicle, arrived, decoded, began, time.time())
+        self.records.append(StageRecord(msg.task, (start, stop), trace.compute_s))
         nxt = msg.next_hop(self.vehicle)
         key = keys.tensor(self.run, nxt) if nxt is not None else keys.result(self.run, LEADER)
         kind = Kind.TENSOR if nxt is not None else Kind.RESULT
         if key not in self._publishers:
             self._publishers[key] = declare_publisher(self._session, key, kind)
-        self._publishers[key].put(self._encoder.encode(TensorFrame(msg.task, stage + 1,
-                                                                   str(stop), out)))
+        self._publishers[key].put(self._encoder.encode(
+            TensorFrame(msg.task, stage + 1, str(stop), out, (*frame.trace, trace))))
 
     def close(self) -> None:
         for sub in self._subs:
@@ -121,11 +129,17 @@ class ComputeNode:
 
 
 class Submitter:
-    """The leader's side: the assignment to every UAV of the pipeline, then the input cut."""
+    """The leader's side: the assignment to every UAV of the pipeline, then the input cut.
+
+    The input goes through shared memory as the cuts do: put as plain `bytes`, a frame
+    costs a third copy (`ZBytes` copies its bytes, then zenoh copies them into its own
+    pool).
+    """
 
     def __init__(self, session: zenoh.Session):
         self._session = session
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._encoder = ShmTensorEncoder()
 
     def _put(self, key: str, kind: Kind, payload: object) -> None:
         if key not in self._publishers:
@@ -137,7 +151,7 @@ class Submitter:
         for uav in msg.uavs:
             self._put(keys.assign(msg.run, uav), Kind.ASSIGN, payload)
         self._put(keys.tensor(msg.run, msg.uavs[0]), Kind.TENSOR,
-                  encode_tensors(TensorFrame(msg.task, 0, "0", state)))
+                  self._encoder.encode(TensorFrame(msg.task, 0, "0", state)))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -157,7 +171,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--policy-key", type=Path, default=None,
                         help="also run a policy agent (the first --model sets its shapes)")
     parser.add_argument("--vehicles", type=int, default=0, help="N, with --policy-key")
+    parser.add_argument("--threads", type=int, default=0,
+                        help="torch intra-op threads (0: torch's default)")
     args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     models = {}
     for spec in args.model:
         name, size, seed = spec.split(":")

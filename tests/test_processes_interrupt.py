@@ -1,0 +1,80 @@
+"""Ctrl-C under `swarmctl run --processes`: vehicles home and landed, report written, no
+vehicle process left behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+MISSION = """\
+name: interrupt
+origin: {lat: 47.397742, lon: 8.545594}
+altitude_m: 20
+speed_mps: 20
+swarm: {vehicles: 3, formation: line, spacing_m: 10}
+bus: {tasks_per_target: 2}
+targets:
+  - {id: A, east_m: 150.0, north_m: 0.0, task_gb: 2.0}
+  - {id: B, east_m: 600.0, north_m: 400.0, task_gb: 1.0}
+"""
+
+
+def _children(pid: int) -> set[int]:
+    """Direct children of `pid`, from /proc (the vehicle processes of a run)."""
+    kids: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids |= {int(c) for c in (task / "children").read_text().split()}
+    return kids
+
+
+def _running(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def test_ctrl_c_lands_everyone_writes_the_report_and_reaps_every_vehicle(
+        tmp_path: Path) -> None:
+    mission, out = tmp_path / "m.yaml", tmp_path / "out"
+    mission.write_text(MISSION)
+    # Its own process group, as a shell gives a foreground job: Ctrl-C is SIGINT to the group.
+    proc = subprocess.Popen([sys.executable, "-m", "swarmctl", "run", str(mission),
+                             "--processes", "--speedup", "5", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "COLUMNS": "200"}, start_new_session=True)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if "leader reached A" in line:
+                break
+        vehicles = _children(proc.pid)
+        assert len(vehicles) == 3 and all(_running(p) for p in vehicles)
+        time.sleep(0.3)  # the target's DNN tasks are in flight on the vehicle processes
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr[-2000:]
+    assert "interrupted: returning 3 vehicles to launch" in stdout
+    report = json.loads((out / "report.json").read_text())
+    assert report["interrupted"] is True
+    assert set(report["vehicles"]) == {"1", "2", "3"}
+    for row in report["vehicles"].values():
+        assert row["status"] == "interrupted"
+        assert row["reason"].endswith("landed")
+    assert report["dnn"]["tasks"] >= 2
+    assert report["dnn"]["completed"] + report["dnn"]["lost"] == report["dnn"]["tasks"]
+    assert not [p for p in vehicles if _running(p)]
