@@ -16,6 +16,7 @@ import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -63,9 +64,16 @@ class MADDPGConfig:
     """alpha: the actor maximises E_pi[Q] / std(Q) + alpha H(pi); keeps softmax(x_0) from
     saturating on a wrong action before the critic is right (its gradient would vanish)."""
     denoise_weight: float = 0.5
-    """Weight of Eq. 29's denoising loss on the batch's best actions (diffusion actor only)."""
+    """Weight of Eq. 29's denoising loss on the batch's good actions (diffusion actor), and,
+    with an expert, of the MLP actor's cross-entropy on the expert's actions."""
     denoise_quantile: float = 0.8
-    """Transitions whose reward is above this quantile of the batch count as 'good' for Eq. 29."""
+    """Without an expert: transitions whose reward is above this quantile of the batch count as
+    'good' for Eq. 29 (the paper's pure RL)."""
+    expert: str = "none"
+    """'none': pure RL (the paper's Algorithm 2). 'oracle': the paper's Section 8 suggestion,
+    an expert from exhaustive search: the oracle's joint action is stored with every
+    transition and is the 'good action' of Eq. 29 (diffusion) or of a cross-entropy term
+    (MLP, so the comparison stays fair); the critic's -Q term is kept."""
     grad_clip: float = 10.0
     """Max gradient norm of actor and critic updates."""
 
@@ -162,7 +170,7 @@ class MADDPG:
         expected_q = (probs * q_all).sum(-1).mean() / (q_all.std() + 1e-6)
         entropy = -(probs * log_probs).sum(-1).mean()
         actor_loss = -expected_q - cfg.entropy_weight * entropy
-        denoise_loss = self._denoise_loss(actor_obs, actions[rows, agent], reward)
+        denoise_loss = self._denoise_loss(actor_obs, actions[rows, agent], reward, batch)
         self.actor_opt.zero_grad()
         (actor_loss + cfg.denoise_weight * denoise_loss).backward()
         nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
@@ -173,13 +181,35 @@ class MADDPG:
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
                 "denoise_loss": denoise_loss.item()}
 
-    def _denoise_loss(self, actor_obs: Tensor, actions: Tensor, rewards: Tensor) -> Tensor:
-        """Eq. 29 on the batch's good actions (reward above a quantile), x_0 = 2 one_hot - 1."""
-        if self.config.denoise_weight <= 0 or self.config.actor != "diffusion":
+    def _denoise_loss(self, actor_obs: Tensor, actions: Tensor, rewards: Tensor,
+                      batch: Batch) -> Tensor:
+        """The imitation term: Eq. 29 on good actions, x_0 = 2 one_hot(a) - 1.
+
+        Pure RL: good = the batch's actions with a reward above a quantile (diffusion only).
+        Expert: good = the expert's action of every agent in every labelled transition; the
+        MLP actor gets the cross-entropy of its scores on it instead (no Eq. 29 to apply).
+        """
+        cfg = self.config
+        if cfg.denoise_weight <= 0:
             return torch.zeros(())
-        good = rewards >= torch.quantile(rewards, self.config.denoise_quantile)
-        diffusion = self.actor.diffusion  # type: ignore[union-attr]
-        return diffusion.denoising_loss(2.0 * actions[good] - 1.0, actor_obs[good])
+        if cfg.expert == "none":
+            if cfg.actor != "diffusion":
+                return torch.zeros(())
+            good = rewards >= torch.quantile(rewards, cfg.denoise_quantile)
+            return self._diffusion().denoising_loss(2.0 * actions[good] - 1.0, actor_obs[good])
+        expert = torch.as_tensor(batch.expert).flatten()
+        labelled = expert >= 0
+        if not bool(labelled.any()):
+            return torch.zeros(())
+        obs = with_agent_ids(torch.as_tensor(batch.obs)).flatten(0, 1)[labelled]
+        expert = expert[labelled]
+        if cfg.actor == "mlp":
+            return F.cross_entropy(self.actor(obs), expert)
+        x_0 = 2.0 * F.one_hot(expert, self.n_actions).float() - 1.0
+        return self._diffusion().denoising_loss(x_0, obs)
+
+    def _diffusion(self) -> Any:
+        return self.actor.diffusion  # type: ignore[union-attr]
 
     def modules(self) -> dict[str, nn.Module]:
         return {"actor": self.actor, "critic": self.critic, "target_actor": self.target_actor,

@@ -22,10 +22,12 @@ class Batch:
     next_obs: np.ndarray
     dones: np.ndarray
     """(B,) float32: 1 where the episode ended after this step (no bootstrap)."""
+    expert: np.ndarray
+    """(B, N) int64: the expert's (oracle's) joint action in O_t, -1 where none was asked."""
 
 
 class ReplayBuffer:
-    FIELDS = ("obs", "actions", "rewards", "next_obs", "dones")
+    FIELDS = ("obs", "actions", "rewards", "next_obs", "dones", "expert")
 
     def __init__(self, capacity: int, n_agents: int, obs_dim: int):
         self.capacity = capacity
@@ -34,6 +36,7 @@ class ReplayBuffer:
         self.rewards = np.zeros((capacity, n_agents), np.float32)
         self.next_obs = np.zeros((capacity, n_agents, obs_dim), np.float32)
         self.dones = np.zeros(capacity, np.float32)
+        self.expert = np.full((capacity, n_agents), -1, np.int64)
         self.size = 0
         self.cursor = 0
 
@@ -41,10 +44,11 @@ class ReplayBuffer:
         return self.size
 
     def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-            next_obs: np.ndarray, done: bool) -> None:
+            next_obs: np.ndarray, done: bool, expert: np.ndarray | None = None) -> None:
         i = self.cursor
         self.obs[i], self.actions[i], self.rewards[i] = obs, actions, rewards
         self.next_obs[i], self.dones[i] = next_obs, float(done)
+        self.expert[i] = -1 if expert is None else expert
         self.cursor = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 

@@ -35,6 +35,21 @@ LOG_FIELDS = ("episode", "steps", "reward", "utility", "epsilon", "update_ms", "
 
 EnvFactory = Callable[[], Any]
 """Builds a fresh ParallelEnv; called once per run (in the run's own process)."""
+Expert = Callable[[Any], np.ndarray]
+"""env -> the expert's joint action (N,) in the env's current decision."""
+
+
+def oracle_actions(env: Any) -> np.ndarray:
+    """The exact optimum of the env's current decision as a joint action (`--expert oracle`)."""
+    from policies.env.decision import StageTable
+    from policies.oracle import solve
+
+    state = env.decision
+    return np.array(solve(StageTable.build(state)).assignment.to_actions(state.n_uavs))
+
+
+EXPERTS: dict[str, Expert | None] = {"none": None, "oracle": oracle_actions}
+"""`MADDPGConfig.expert` -> how transitions are labelled."""
 
 
 @dataclass(frozen=True)
@@ -65,10 +80,15 @@ def episode_seed(seed: int, episode: int) -> int:
 
 def train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, out_dir: Path,
           *, algo: str, resume: bool = False, checkpoint_every: int = 25,
-          env_spec: dict[str, Any] | None = None, made_by: str = "",
+          env_spec: dict[str, Any] | None = None, made_by: str = "", threads: int = 1,
           on_episode: Callable[[EpisodeLog], None] | None = None) -> list[EpisodeLog]:
-    """Train for `episodes` episodes in total (a resumed run trains only the missing ones)."""
-    seed_everything(seed)
+    """Train for `episodes` episodes in total (a resumed run trains only the missing ones).
+
+    `threads` is torch's intra-op thread count: results are bit-identical only between runs
+    with the same count."""
+    if config.expert not in EXPERTS:
+        raise ValueError(f"unknown expert {config.expert!r}; known: {', '.join(EXPERTS)}")
+    seed_everything(seed, threads)
     env = make_env()
     agents = list(env.possible_agents)
     obs_dim = int(env.observation_space(agents[0]).shape[0])
@@ -93,7 +113,8 @@ def train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, 
         if counters["episode"] == 0:
             writer.writeheader()
         for ep in range(counters["episode"], episodes):
-            log = run_episode(env, agents, learner, replay, rng, counters, episode_seed(seed, ep))
+            log = run_episode(env, agents, learner, replay, rng, counters, episode_seed(seed, ep),
+                              EXPERTS[config.expert])
             log = EpisodeLog(episode=ep, **log)
             writer.writerow(asdict(log))
             fh.flush()
@@ -109,8 +130,10 @@ def train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, 
 
 def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuffer,
                 rng: np.random.Generator, counters: dict[str, int],
-                env_seed: int) -> dict[str, float]:
-    """One episode of Algorithm 2's inner loops; `counters['step']` counts environment steps."""
+                env_seed: int, expert: Expert | None = None) -> dict[str, float]:
+    """One episode of Algorithm 2's inner loops; `counters['step']` counts environment steps.
+    With an `expert`, every stored transition also carries its joint action in O_t (the agents
+    still act on their own policy: the states are the learner's, the labels the expert's)."""
     cfg = learner.config
     start = time.perf_counter()
     observations, _ = env.reset(seed=env_seed)
@@ -121,12 +144,13 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
     while env.agents:
         eps = epsilon(cfg, counters["step"])
         actions = learner.act(obs, eps, rng)
+        label = None if expert is None else expert(env)
         observations, rewards, terms, truncs, infos = env.step(
             {a: int(actions[i]) for i, a in enumerate(agents)})
         next_obs = _stack(observations, agents, like=obs)
         reward = np.array([rewards.get(a, 0.0) for a in agents], np.float32)
         terminated = any(terms.get(a, False) for a in agents)
-        replay.add(obs, actions, reward, next_obs, terminated)
+        replay.add(obs, actions, reward, next_obs, terminated, label)
         obs = next_obs
         steps += 1
         counters["step"] += 1
@@ -193,17 +217,18 @@ class TrainJob:
     out_dir: Path
     resume: bool = False
     made_by: str = ""
+    threads: int = 1
 
 
 def run_job(job: TrainJob, progress: Any = None) -> list[EpisodeLog]:
-    """Run `job`; each finished episode goes to `progress.put((seed, log))` if given."""
+    """Run `job`; each finished episode goes to `progress.put((str(out_dir), log))` if given."""
     def report(log: EpisodeLog) -> None:
         if progress is not None:
-            progress.put((job.seed, log))
+            progress.put((str(job.out_dir), log))
 
     return train(job.env.make, job.config, job.episodes, job.seed, job.out_dir, algo=job.algo,
                  resume=job.resume, env_spec=asdict(job.env), made_by=job.made_by,
-                 on_episode=report)
+                 threads=job.threads, on_episode=report)
 
 
 def read_log(path: Path) -> list[dict[str, float]]:

@@ -33,7 +33,7 @@ def test_spaces_match_the_documented_interface() -> None:
     obs, _ = env.reset(seed=0)
     assert env.possible_agents == [f"uav_{i}" for i in range(9)]
     assert env.n_actions == 26 and set(env.action_dims.values()) == {26}
-    assert env.obs_dim == 6 + 11 * 9 + 9 * 9
+    assert env.obs_dim == 6 + 13 * 9 + 9 * 9
     for agent, o in obs.items():
         assert o.shape == (env.obs_dim,) and o.dtype == np.float32
         assert np.all(np.abs(o) < 10.0), "observations are scaled to O(1)"
@@ -49,7 +49,7 @@ def test_observation_carries_each_link_and_follows_its_rate() -> None:
     swarm = env.swarm
     n = 9
     d = swarm.decision
-    link_at = 6 + 10 * n  # l, kappa, l_done, tau; 3N; 3N positions; 2 target; 4N additions
+    link_at = 6 + 12 * n  # l, kappa, l_done, tau; 3N; 3N positions; 2 target; 6N additions
     before = observe(swarm, 0)
     want = d.task.cut_bits[0] / d.rate_bps[1, 2] / d.deadline_s
     assert before[0, link_at + 1 * n + 2] == pytest.approx(min(want, 5.0), rel=1e-6)
@@ -74,6 +74,10 @@ def test_observation_tracks_compute_time_and_return_energy() -> None:
     assert o[base + n:base + 2 * n] == pytest.approx(d.return_energy_j / d.battery_j, rel=1e-6)
     compute = np.minimum(d.task.cum_cycles[-1] / d.compute_hz / d.deadline_s, 5.0)
     assert o[base + 3 * n:base + 4 * n] == pytest.approx(compute, rel=1e-6)
+    share = (d.deadline_s - d.backlog_s) / (d.task.cum_cycles[-1] / d.compute_hz)
+    assert o[base + 4 * n:base + 5 * n] == pytest.approx(np.clip(share, -5, 5), rel=1e-5)
+    memory = np.minimum(d.free_memory_bytes / d.task.cum_memory[-1], 5.0)
+    assert o[base + 5 * n:base + 6 * n] == pytest.approx(memory, rel=1e-5)
 
 
 def rollout(env: SwarmEnv, seed: int, steps: int) -> list[tuple]:

@@ -12,7 +12,7 @@ import torch
 from torch.nn import functional as F
 
 from policies.maddpg import MADDPG, CentralCritic, MADDPGConfig, epsilon, with_agent_ids
-from policies.replay import ReplayBuffer
+from policies.replay import Batch, ReplayBuffer
 
 sys.path.insert(0, str(Path(__file__).parent))
 from toy_marl_env import MatchingGame  # noqa: E402
@@ -87,3 +87,50 @@ def test_mlp_maddpg_solves_the_matching_game() -> None:
 @pytest.mark.slow
 def test_gdm_maddpg_solves_the_matching_game() -> None:
     assert _learn_matching_game("diffusion", 800) == 1.0
+
+
+def _batch_with_expert(expert: np.ndarray, n_agents: int = 2, obs_dim: int = 3) -> Batch:
+    rng = np.random.default_rng(1)
+    b = len(expert)
+    return Batch(obs=rng.normal(size=(b, n_agents, obs_dim)).astype(np.float32),
+                 actions=np.zeros((b, n_agents), np.int64),
+                 rewards=rng.normal(size=(b, n_agents)).astype(np.float32),
+                 next_obs=np.zeros((b, n_agents, obs_dim), np.float32),
+                 dones=np.ones(b, np.float32), expert=expert)
+
+
+@pytest.mark.parametrize("actor", ["mlp", "diffusion"])
+def test_expert_term_is_zero_without_an_expert_or_without_labels(actor: str) -> None:
+    torch.manual_seed(0)
+    labels = np.array([[1, 2], [0, 1]])
+    none = MADDPG(2, 3, 3, MADDPGConfig(actor=actor, hidden=16, expert="none"))
+    oracle = MADDPG(2, 3, 3, MADDPGConfig(actor=actor, hidden=16, expert="oracle"))
+    batch = _batch_with_expert(labels)
+    obs, acts = torch.zeros(2, 5), torch.zeros(2, 3)
+    rewards = torch.tensor([1.0, 1.0])
+    if actor == "mlp":  # pure RL: the MLP has no Eq. 29 term at all
+        assert none._denoise_loss(obs, acts, rewards, batch).item() == 0.0
+    unlabelled = _batch_with_expert(np.full((2, 2), -1))
+    assert oracle._denoise_loss(obs, acts, rewards, unlabelled).item() == 0.0
+    assert oracle._denoise_loss(obs, acts, rewards, batch).item() > 0.0
+
+
+def test_mlp_expert_term_is_the_cross_entropy_on_every_agents_label() -> None:
+    torch.manual_seed(0)
+    learner = MADDPG(2, 3, 3, MADDPGConfig(actor="mlp", hidden=16, expert="oracle"))
+    labels = np.array([[1, -1], [0, 2]])  # one agent unlabelled: it is left out
+    batch = _batch_with_expert(labels)
+    scores = learner.actor(with_agent_ids(torch.as_tensor(batch.obs)))
+    want = (F.cross_entropy(scores[0, 0:1], torch.tensor([1])) * 1
+            + F.cross_entropy(scores[1], torch.tensor([0, 2])) * 2) / 3
+    got = learner._denoise_loss(torch.zeros(2, 5), torch.zeros(2, 3), torch.ones(2), batch)
+    assert got.item() == pytest.approx(want.item(), rel=1e-6)
+
+
+def test_replay_keeps_the_expert_label_and_minus_one_without() -> None:
+    buf = ReplayBuffer(capacity=4, n_agents=2, obs_dim=1)
+    buf.add(np.zeros((2, 1)), np.array([0, 0]), np.zeros(2), np.zeros((2, 1)), False,
+            np.array([3, 0]))
+    buf.add(np.zeros((2, 1)), np.array([0, 0]), np.zeros(2), np.zeros((2, 1)), False)
+    assert buf.expert[:2].tolist() == [[3, 0], [-1, -1]]
+    assert "expert" in buf.arrays()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from policies.checkpoint import load_policy
+from policies.checkpoint import load_policy, read_policy_meta
 from policies.train import read_log
 from swarmctl.cli import main
 
@@ -47,7 +47,7 @@ def test_checkpoint_files_are_safetensors_not_pickles(tmp_path: Path) -> None:
         assert tensors and all({"dtype", "shape", "data_offsets"} <= set(v)
                                for v in tensors.values())
     policy = load_policy(out)
-    obs = {a: [0.0] * 69 for a in policy.agents}
+    obs = {a: [0.0] * read_policy_meta(out).obs_dim for a in policy.agents}
     actions = policy.act(obs)
     assert set(actions) == set(policy.agents)
     assert all(0 <= c < 26 for c in actions.values())

@@ -11,11 +11,15 @@ policy of the observation can in principle match it:
 - per UAV return energy e^rendez over the battery (C5: energy left must cover it);
 - per UAV transmission power over Table II's maximum (e_trans, Eq. 16);
 - per UAV time to compute the whole task, cycles / f_n, over tau_t (t_comp, Eq. 11, and C7);
+- per UAV the share of the task's cycles it can compute before tau_t, (tau_t - backlog) /
+  (cycles / f_n), and the share of the task's memory that fits, free memory / memory of all
+  blocks: C7 and C3 as a fraction of the task, which a cut (a fixed fraction of the model for
+  one model) is compared with directly, instead of a quotient the network has to learn;
 - per pair (u, v) the time to send the raw input over the link, W_0 / r_uv, over tau_t
   (t_trans, Eq. 10: every cut's size is a fixed multiple of W_0 for a model, so this one
   matrix gives every link's share of C7). The rate r_uv folds in bandwidth, shadowing and
   distance (Eqs. 3-5), none of which the positions alone reveal.
-Ratios to tau_t are clipped at `RATIO_CAP` (beyond it, the option is out of C7 anyway).
+Ratios are clipped at `RATIO_CAP` (beyond it, C7 or C3 is out of reach, or sure, anyway).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ RATIO_CAP = 5.0
 
 def observation_dim(n_uavs: int) -> int:
     """Length of one agent's observation for a swarm of `n_uavs`."""
-    return 6 + 11 * n_uavs + n_uavs * n_uavs
+    return 6 + 13 * n_uavs + n_uavs * n_uavs
 
 
 def observe(swarm: Swarm, l_completed: int) -> np.ndarray:
@@ -40,7 +44,8 @@ def observe(swarm: Swarm, l_completed: int) -> np.ndarray:
     Layout: l_t, kappa_t, l_completed, tau_t; per UAV energy left, free memory, backlog;
     positions relative to the leader (3N); the next target relative to the leader (2); then
     the additions of the module docstring: backlog / tau_t, return energy, transmission
-    power, compute time / tau_t (N each), raw-input link times / tau_t (N x N, row = sender);
+    power, compute time / tau_t, compute share before tau_t, memory share (N each), raw-input
+    link times / tau_t (N x N, row = sender);
     last the agent's one-hot index (N).
     """
     c, s, d = swarm.config, swarm.config.system, swarm.decision
@@ -69,6 +74,8 @@ def observe(swarm: Swarm, l_completed: int) -> np.ndarray:
             d.return_energy_j / d.battery_j,
             d.tx_power_w / (s.tx_power_mw[1] / 1e3),
             np.minimum(compute_s / tau, RATIO_CAP),
+            np.clip((tau - d.backlog_s) / compute_s, -RATIO_CAP, RATIO_CAP),
+            np.minimum(d.free_memory_bytes / d.task.cum_memory[-1], RATIO_CAP),
             np.minimum(link_s / tau, RATIO_CAP).ravel(),
         ]
     ).astype(np.float32)

@@ -16,7 +16,15 @@ from swarmctl.errors import UserError
 
 ALGOS = {"gdm-maddpg": "diffusion", "maddpg": "mlp"}
 """CLI name -> actor kind."""
-DEFAULT_EPISODES = 60
+DEFAULT_EPISODES = 100
+SWEEPS = {
+    "lr": ("learning rate", {"1e-2": {"lr_actor": 1e-2, "lr_critic": 1e-2},
+                             "1e-3": {"lr_actor": 1e-3, "lr_critic": 1e-3},
+                             "1e-4": {"lr_actor": 1e-4, "lr_critic": 1e-4}}),
+    "batch": ("batch size", {"128": {"batch_size": 128}, "256": {"batch_size": 256},
+                             "512": {"batch_size": 512}}),
+}
+"""Fig. 7: sweep name -> (axis label, variant label -> MADDPGConfig changes)."""
 
 
 def planned_route(mission_file: Path) -> tuple[int, tuple[tuple[float, float, float], ...]]:
@@ -68,12 +76,22 @@ def model_option(text: str) -> tuple[str, int]:
               help="DNN of the tasks (a shipped profile: alexnet-224, vgg16-224, yolov5s-640).")
 @click.option("--steps", "diffusion_steps", type=click.IntRange(1, 100), default=5,
               show_default=True, help="T, denoising steps of the diffusion actor.")
+@click.option("--expert", type=click.Choice(["none", "oracle"]), default="oracle",
+              show_default=True,
+              help="none: the paper's pure RL; oracle: the oracle's actions as Eq. 29's good "
+                   "actions (Section 8's expert data set), the critic's -Q kept.")
+@click.option("--threads", type=click.IntRange(1), default=1, show_default=True,
+              help="torch threads per run (a seeded run repeats bit for bit at the same count).")
 @click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE",
               help="Override a MADDPGConfig field (e.g. --set lr_actor=1e-2); repeatable.")
+@click.option("--sweep", type=click.Choice(list(SWEEPS)), default=None,
+              help="Fig. 7: train one run per learning rate (1e-2, 1e-3, 1e-4) or batch size "
+                   "(128, 256, 512) in parallel, into out/<value>/, and plot out/fig7_<sweep>.png.")
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint in --out.")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: int, model: str,
-              diffusion_steps: int, overrides: tuple[str, ...], resume: bool, out: Path) -> None:
+              diffusion_steps: int, expert: str, threads: int, overrides: tuple[str, ...],
+              sweep: str | None, resume: bool, out: Path) -> None:
     """Train a task-assignment policy; CSV log, safetensors checkpoints, resumable."""
     from policies.maddpg import MADDPGConfig
     from policies.train import EnvSpec, TrainJob
@@ -82,20 +100,33 @@ def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: 
     n_uavs, route = (9, None) if mission is None else planned_route(mission)
     if n_uavs < 2:
         raise UserError(f"{mission}: task assignment needs a leader and a follower (N >= 2)")
-    config = parse_overrides(MADDPGConfig(actor=ALGOS[algo], diffusion_steps=diffusion_steps),  # type: ignore[arg-type]
-                             overrides)
+    base = MADDPGConfig(actor=ALGOS[algo], diffusion_steps=diffusion_steps,  # type: ignore[arg-type]
+                        expert=expert)
+    config = parse_overrides(base, overrides)
     name = "maddpg-pp" if algo == "maddpg" and route is not None else algo
     env = EnvSpec(n_uavs=n_uavs, model=model_name, input_size=input_size, route=route)
     made_by = "swarmctl " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
-    jobs = [TrainJob(algo=name, config=config, env=env, episodes=episodes, seed=s,
-                     out_dir=out if seeds == 1 else out / f"seed-{s}", resume=resume,
-                     made_by=made_by)
-            for s in range(seed, seed + seeds)]
+    if sweep is not None and seeds > 1:
+        raise UserError("--sweep trains one seed per value; drop --seeds")
+    variants = ({"": config} if sweep is None else
+                {label: dataclasses.replace(config, **changes)
+                 for label, changes in SWEEPS[sweep][1].items()})
+    jobs = [TrainJob(algo=name, config=cfg, env=env, episodes=episodes, seed=s,
+                     out_dir=out / label if seeds == 1 else out / label / f"seed-{s}",
+                     resume=resume, made_by=made_by, threads=threads)
+            for label, cfg in variants.items() for s in range(seed, seed + seeds)]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"{out}: cannot create ({exc.strerror or exc})") from None
     _run_with_progress(jobs)
+    if sweep is not None:
+        from policies.evaluate import plot_curves
+
+        axis = SWEEPS[sweep][0]
+        plot_curves({f"{axis} {label}": [out / label] for label in variants},
+                    out / f"fig7_{sweep}.png", f"training reward by {axis} (Fig. 7)")
+        click.echo(f"wrote {out / f'fig7_{sweep}.png'}")
 
 
 def _run_with_progress(jobs: list[Any]) -> None:
@@ -108,21 +139,21 @@ def _run_with_progress(jobs: list[Any]) -> None:
 
     from policies.train import run_job
 
-    columns = (TextColumn("seed {task.fields[seed]}"), BarColumn(), MofNCompleteColumn(),
+    columns = (TextColumn("{task.fields[label]}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("reward {task.fields[reward]:>8.3f}"),
                TextColumn("utility {task.fields[utility]:>7.3f}"),
                TextColumn("{task.fields[update_ms]:>6.1f} ms/update"), TimeElapsedColumn())
     with Progress(*columns) as progress:
-        tasks = {job.seed: progress.add_task("train", total=job.episodes, seed=job.seed,
-                                             reward=float("nan"), utility=float("nan"),
-                                             update_ms=float("nan")) for job in jobs}
+        tasks = {str(job.out_dir): progress.add_task(
+            "train", total=job.episodes, label=job.out_dir.name, reward=float("nan"),
+            utility=float("nan"), update_ms=float("nan")) for job in jobs}
 
-        def show(seed: int, log: Any) -> None:
-            progress.update(tasks[seed], completed=log.episode + 1, reward=log.reward,
+        def show(key: str, log: Any) -> None:
+            progress.update(tasks[key], completed=log.episode + 1, reward=log.reward,
                             utility=log.utility, update_ms=log.update_ms)
 
         class Direct:
-            def put(self, item: tuple[int, Any]) -> None:
+            def put(self, item: tuple[str, Any]) -> None:
                 show(*item)
 
         if len(jobs) == 1:
