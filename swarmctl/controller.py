@@ -210,14 +210,14 @@ class Controller:
         state = self.record.states[sysid]
         try:
             await link.start(sysid)
+            acked_at = state.sim_now(time.monotonic())
         except LinkError as exc:
             if state.took_off_s is None and not (state.armed and state.mode == "AUTO"):
                 raise
             self.notify(f"vehicle {sysid}: start not acknowledged ({exc.reason}), but it flies")
+            acked_at = None
         if sysid == self.record.leader:
-            known = [t for t in (state.sim_now(time.monotonic()), state.took_off_s)
-                     if t is not None]
-            self.record.start_sim_s = min(known, default=None)
+            self.record.start_sim_s = acked_at if acked_at is not None else state.took_off_s
 
     async def _follow(self, stop: asyncio.Event) -> None:
         """Watch until every started vehicle has landed, gone silent, or time ran out."""
