@@ -290,3 +290,10 @@ def test_set_current_is_reported_in_mission_current(swarm, gcs):
     current = gcs.recv(["MISSION_CURRENT"], 2.0, lambda m: m.seq == 5)
     assert current is not None and current.total == 7
     assert current.mission_state == mavlink.MISSION_STATE_NOT_STARTED
+
+
+def test_stopping_a_stopped_swarm_is_harmless():
+    swarm = Swarm(SwarmConfig(vehicles=1, listen_base_port=0, offboard_base_port=None,
+                              gcs_port=None)).start()
+    swarm.stop()
+    swarm.stop()

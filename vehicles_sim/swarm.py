@@ -112,8 +112,8 @@ class Swarm:
         return self
 
     def stop(self, timeout_s: float = 10.0) -> None:
-        """Close every socket and end the background thread."""
-        if self._loop is not None and self._stop is not None:
+        """Close every socket and end the background thread; a second call does nothing."""
+        if self._loop is not None and self._stop is not None and not self._loop.is_closed():
             self._loop.call_soon_threadsafe(self._stop.set)
         if self._thread is not None:
             self._thread.join(timeout_s)
