@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from swarmctl.mission_builder import build_missions, hold_time_s
 from swarmctl.report import build_report
 from swarmctl.route import Route
 from swarmctl.vehicle_missions import upload_plans
+from vehicles_sim import ports
 
 OFFBOARD_BASE_PORT = 14540
 GCS_PORT = 14550
@@ -48,31 +48,12 @@ def planned_sim_s(route: Route) -> float:
     return cruise + sum(hold_time_s(s.hover_s) for s in route.stops)
 
 
-def free_udp_port_block(count: int, host: str = "127.0.0.1", attempts: int = 200) -> int:
-    """The first of `count` consecutive UDP ports that were free a moment ago.
-
-    The vehicles number their offboard ports base + i, so the block must be consecutive;
-    it is probed from the kernel's ephemeral picks, which other programs avoid reusing.
-    """
-    for _ in range(attempts):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind((host, 0))
-            base = probe.getsockname()[1]
-        if base + count > 65535:
-            continue
-        socks = []
-        try:
-            for port in range(base, base + count):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind((host, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise UserError(f"no {count} consecutive free UDP ports on {host}")
+def free_udp_port_block(count: int, host: str = "127.0.0.1") -> int:
+    """`count` consecutive free UDP ports for the embedded vehicles (base + i), or a UserError."""
+    try:
+        return ports.free_udp_port_block(count, host)
+    except OSError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _ports(mission: Mission, opts: RunOptions) -> tuple[dict[int, int], int]:

@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicles_sim.groundstation import GroundStation
 from vehicles_sim.mission import MissionItem
+from vehicles_sim.ports import free_udp_port_block
 from vehicles_sim.swarm import Swarm, SwarmConfig
 
 REAL_TIME_RATIO = 0.95
@@ -158,7 +159,7 @@ async def mavsdk_uploads(vehicles: int = 10, rounds: int = 5, items: int = 50
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
-    base = _free_port_block(vehicles)
+    base = free_udp_port_block(vehicles)
     config = SwarmConfig(vehicles=vehicles, listen_base_port=0, offboard_base_port=base,
                          gcs_port=None)
     instances = []
@@ -189,20 +190,3 @@ async def mavsdk_uploads(vehicles: int = 10, rounds: int = 5, items: int = 50
     for mavsdk in instances:
         mavsdk.destroy()
     return times
-
-
-def _free_port_block(count: int) -> int:
-    for base in range(30000, 60000, 97):
-        socks = []
-        try:
-            for port in range(base, base + count):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise RuntimeError("no block of free UDP ports")

@@ -12,6 +12,8 @@ import socket
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from vehicles_sim.ports import free_port
+
 Mode = Literal["peer", "client", "router"]
 
 LOOPBACK = "127.0.0.1"
@@ -39,9 +41,7 @@ def tcp_endpoint(port: int, host: str = LOOPBACK) -> str:
 
 def free_tcp_endpoint(host: str = LOOPBACK) -> str:
     """A loopback endpoint on a port the OS reports free now (tests never hard-code ports)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return tcp_endpoint(s.getsockname()[1], host)
+    return tcp_endpoint(free_port(socket.SOCK_STREAM, host), host)
 
 
 def check_endpoint(endpoint: str) -> str:
