@@ -20,7 +20,9 @@ from swarmctl.mission_items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MissionItem,
+    item_at,
 )
 from swarmctl.route import Route
 
@@ -72,12 +74,13 @@ def vehicle_items(route: Route, mission: Mission, east_m: float = 0.0,
         lat, lon, _ = enu_to_geodetic(e, n, 0.0, o.lat, o.lon, o.alt_m)
         return lat, lon
 
-    items = [MissionItem.at(0, MAV_CMD_NAV_TAKEOFF, *geo(east_m, north_m), alt)]
+    items = [item_at(0, MAV_CMD_NAV_TAKEOFF, *geo(east_m, north_m), alt)]
     for stop in route.stops:
         lat, lon = geo(stop.east_m + east_m, stop.north_m + north_m)
-        items.append(MissionItem.at(len(items), MAV_CMD_NAV_WAYPOINT, lat, lon, alt,
+        items.append(item_at(len(items), MAV_CMD_NAV_WAYPOINT, lat, lon, alt,
                                     param1=hold_time_s(stop.hover_s)))
-    items.append(MissionItem(seq=len(items), command=MAV_CMD_NAV_RETURN_TO_LAUNCH))
+    items.append(MissionItem(seq=len(items), frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                             command=MAV_CMD_NAV_RETURN_TO_LAUNCH))
     return tuple(items)
 
 

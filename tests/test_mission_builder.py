@@ -14,7 +14,7 @@ from swarmctl.mission_items import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MissionItem,
+    item_at,
 )
 from swarmctl.planner.routes import plan
 
@@ -27,7 +27,7 @@ def test_command_numbers_are_mavlinks() -> None:
 
 
 def test_item_at_stores_deg_e7() -> None:
-    it = MissionItem.at(3, MAV_CMD_NAV_WAYPOINT, 47.3977421, 8.5455939, 120.0, param1=4.0)
+    it = item_at(3, MAV_CMD_NAV_WAYPOINT, 47.3977421, 8.5455939, 120.0, param1=4.0)
     assert (it.x, it.y, it.z, it.param1) == (473977421, 85455939, 120.0, 4.0)
     assert it.lat == pytest.approx(47.3977421, abs=1e-12)
     assert (it.frame, it.autocontinue, it.current) == (6, 1, 0)

@@ -36,17 +36,27 @@ DEFAULT_CAPACITY = 1000
 
 @dataclass(frozen=True)
 class MissionItem:
-    """One MISSION_ITEM_INT, field for field (x, y are degrees * 1e7)."""
+    """One MISSION_ITEM_INT, field for field: the one mission-item type of the project (the
+    controller builds, uploads and compares these; the vehicle stores and flies them).
+
+    x, y are latitude and longitude in degE7 integers, so round trips through files and the
+    wire are exact; z is metres (above home in the relative frames).
+    """
 
     seq: int
     frame: int
+    """MAV_FRAME_*, e.g. MAV_FRAME_GLOBAL_RELATIVE_ALT_INT."""
     command: int
+    """MAV_CMD_*, e.g. MAV_CMD_NAV_WAYPOINT."""
     current: int = 0
     autocontinue: int = 1
     param1: float = 0.0
+    """NAV_WAYPOINT: hold time in seconds; NAV_TAKEOFF: pitch (ignored by multicopters)."""
     param2: float = 0.0
+    """NAV_WAYPOINT: acceptance radius in metres (0: the autopilot's default)."""
     param3: float = 0.0
     param4: float = 0.0
+    """NAV_WAYPOINT / NAV_TAKEOFF: yaw in degrees."""
     x: int = 0
     y: int = 0
     z: float = 0.0
