@@ -52,6 +52,10 @@ async def fly(port: int, sysid: int, home: LocalFrame) -> dict[str, float]:
         await mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = await mavsdk.first_autopilot(timeout_s=10)
         assert system is not None and await system.get_system_id() == sysid
+        # Until MAVSDK has read AUTOPILOT_VERSION it treats the vehicle as GENERIC and would
+        # start the mission with PX4's mode numbers; a ground station waits for the type.
+        while getattr(await system.autopilot_type(), "name", "") != "ARDUPILOT":
+            await asyncio.sleep(0.05)
         return await fly_system(system, home)
     finally:
         mavsdk.destroy()
@@ -79,8 +83,14 @@ async def fly_system(system, home: LocalFrame) -> dict[str, float]:
             break
     position = await telemetry.position()
     east, north, _ = home.to_enu(position.latitude_deg, position.longitude_deg, home.alt0)
+    # MAVSDK refreshes the landed state from EXTENDED_SYS_STATE at 1 Hz, so it may still say
+    # IN_AIR just after the disarm: take the first ON_GROUND within a few seconds.
+    landed = LandedState.UNKNOWN
+    async for landed in telemetry.subscribe_landed_state():
+        if landed == LandedState.ON_GROUND:
+            break
     return {"from_home_m": math.hypot(east, north), "alt": position.relative_altitude_m,
-            "landed": int(await telemetry.landed_state())}
+            "landed": int(landed)}
 
 
 @pytest.mark.slow
