@@ -6,6 +6,12 @@ scored by `env.evaluate`, which leaves the state unchanged. Utility is U (Eq. 19
 of the oracle's is the ratio of the means over the states (U can be negative, so per-state
 ratios are meaningless). The 95 % interval of that fraction is over training seeds (Student t)
 where a learned method has several, else a seeded bootstrap over the states.
+
+That fraction is very sensitive: U carries a large negative term that no decision changes
+(theta u3 before the decision), so assigning nothing averages about -0.59 against the
+oracle's +0.13 at N = 9, and a policy halfway between the two scores -170 % of the oracle.
+`gap_closed`, (U - U_none) / (U_oracle - U_none) with U_none the empty assignment's utility in
+the same states, reads as the share of the achievable improvement a method gets.
 """
 
 from __future__ import annotations
@@ -41,22 +47,26 @@ class Scores:
     """u3 (Eq. 22) after the decision: the spread of the UAVs' remaining energy."""
     task_gb: np.ndarray
     """l_q of the target whose data the task comes from (Fig. 8's x-axis)."""
+    utility_none: np.ndarray
+    """U of assigning nothing in the same state (the reference of `gap_closed`)."""
 
 
 def score_states(factories: Mapping[str, list[PolicyFactory]], spec: EnvSpec, states: int,
                  seed: int) -> dict[str, list[Scores]]:
     """Every policy (one per training seed, for learned methods) on the same held-out states."""
     env = spec.make()
-    rows: dict[str, list[list[tuple[float, float, bool, float, float]]]] = {
+    rows: dict[str, list[list[tuple[float, float, bool, float, float, float]]]] = {
         name: [[] for _ in makers] for name, makers in factories.items()}
     for k in range(states):
         observations, _ = env.reset(seed=state_seed(seed, k))
         policies = {name: [make(env) for make in makers] for name, makers in factories.items()}
         task_gb = float(env.swarm.route[min(env.swarm.leg, len(env.swarm.route) - 1), 2])
+        nothing = env.evaluate(env.decode({})).utility
         for name, members in policies.items():
             for i, policy in enumerate(members):
                 out = env.evaluate(env.decode(policy.act(observations)))
-                rows[name][i].append((out.utility, out.aoi_s, out.completed, out.u3, task_gb))
+                rows[name][i].append(
+                    (out.utility, out.aoi_s, out.completed, out.u3, task_gb, nothing))
     return {name: [Scores(*(np.array(col) for col in zip(*r, strict=True))) for r in runs]
             for name, runs in rows.items()}
 
@@ -79,13 +89,16 @@ class Summary:
     completion_rate: float
     energy_variance: float
     seeds: int
+    gap_closed: float = float("nan")
+    """(U - U_none) / (U_oracle - U_none), means over the states (see the module docstring)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready; a value that does not exist (AoI with no task completed) is null."""
         out = {"utility": self.utility, "utility_vs_oracle": self.utility_vs_oracle,
                "ci95": list(self.ci95), "aoi_s": self.aoi_s,
                "completion_rate": self.completion_rate,
-               "energy_variance": self.energy_variance, "seeds": self.seeds}
+               "energy_variance": self.energy_variance, "seeds": self.seeds,
+               "gap_closed": self.gap_closed}
         return {k: None if isinstance(v, float) and np.isnan(v) else v for k, v in out.items()}
 
 
@@ -94,6 +107,7 @@ def summarise(results: Mapping[str, list[Scores]], seed: int = 0,
     """Means, fraction of the oracle and its 95 % interval for each method."""
     oracle = results["oracle"][0].utility
     oracle_mean = float(oracle.mean())
+    none_mean = float(results["oracle"][0].utility_none.mean())
     idx = np.random.default_rng(seed).integers(0, len(oracle), size=(resamples, len(oracle)))
     out = {}
     for name, runs in results.items():
@@ -111,7 +125,9 @@ def summarise(results: Mapping[str, list[Scores]], seed: int = 0,
                                  for r in runs])),
             completion_rate=float(np.mean([r.completed.mean() for r in runs])),
             energy_variance=float(np.mean([r.energy_variance.mean() for r in runs])),
-            seeds=len(runs))
+            seeds=len(runs),
+            gap_closed=float(np.mean([(r.utility.mean() - none_mean) / (oracle_mean - none_mean)
+                                      for r in runs])))
     return out
 
 

@@ -49,8 +49,10 @@ class MADDPGConfig:
     """Soft-update rate of the target networks: theta' <- tau theta + (1 - tau) theta'."""
     eps0: float = 0.9
     """Initial exploration probability epsilon_0 (Section 7.1: 0.9)."""
-    eps_decay: float = 1e-4
-    """beta: epsilon_k = max(eps_min, eps0 * exp(-beta * k)) after k environment steps."""
+    eps_decay: float = 3e-4
+    """beta: epsilon_k = max(eps_min, eps0 * exp(-beta * k)) after k environment steps. The
+    paper's 1e-4 would leave epsilon at 0.18 after the default run's 16 000 steps; 3e-4
+    brings it to 0.05 by step 10 000, so the last third of the budget exploits."""
     eps_min: float = 0.02
     """Floor of the exploration probability."""
     buffer_size: int = 100_000

@@ -19,7 +19,7 @@ from toy_marl_env import MatchingGame  # noqa: E402
 
 
 def test_epsilon_decays_from_eps0_at_beta() -> None:
-    cfg = MADDPGConfig()
+    cfg = MADDPGConfig(eps_decay=1e-4)
     assert epsilon(cfg, 0) == 0.9
     assert epsilon(cfg, 10_000) == 0.9 * math.exp(-1.0)
     assert epsilon(cfg, 10**7) == cfg.eps_min

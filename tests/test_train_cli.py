@@ -47,6 +47,7 @@ def test_checkpoint_files_are_safetensors_not_pickles(tmp_path: Path) -> None:
         assert tensors and all({"dtype", "shape", "data_offsets"} <= set(v)
                                for v in tensors.values())
     policy = load_policy(out)
+    assert read_policy_meta(out).config.expert == "oracle"  # the CLI's default
     obs = {a: [0.0] * read_policy_meta(out).obs_dim for a in policy.agents}
     actions = policy.act(obs)
     assert set(actions) == set(policy.agents)
@@ -66,3 +67,16 @@ def test_bad_override_is_a_user_error(tmp_path: Path, capsys: pytest.CaptureFixt
     assert _train(tmp_path, "--set", "nonsense=1") == 2
     assert "FIELD=VALUE" in capsys.readouterr().err
     assert _train(tmp_path, "--set", "batch_size=lots") == 2
+
+
+@pytest.mark.slow
+def test_sweep_trains_one_run_per_learning_rate_and_plots_fig7(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    assert _train(out, "--algo", "maddpg", "--expert", "none", "--episodes", "1",
+                  "--sweep", "lr") == 0
+    for label, lr in (("1e-2", 1e-2), ("1e-3", 1e-3), ("1e-4", 1e-4)):
+        config = json.loads((out / label / "policy.json").read_text())["config"]
+        assert config["lr_actor"] == lr and config["lr_critic"] == lr
+        assert config["expert"] == "none"
+    assert (out / "fig7_lr.png").stat().st_size > 10_000
+

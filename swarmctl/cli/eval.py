@@ -80,9 +80,14 @@ def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Pa
 
         n_uavs, route = planned_route(mission)
         spec = replace(spec, n_uavs=n_uavs, route=route)
+    experts: dict[str, str] = {}
     for name, ds in dirs.items():
         for d in ds:
             meta = read_policy_meta(d)
+            experts[name] = experts.get(name, meta.config.expert)
+            if meta.config.expert != experts[name]:
+                raise UserError(f"{name}: its seeds were trained with different --expert "
+                                f"settings; evaluate them apart")
             if len(meta.agents) != spec.n_uavs or meta.env.get("model") != spec.model:
                 raise UserError(f"{name} policy {d} was trained for N={len(meta.agents)}, "
                                 f"{meta.env.get('model')}; this evaluation is N={spec.n_uavs}, "
@@ -94,7 +99,8 @@ def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Pa
     report = {"states": states, "seed": seed, "n_uavs": spec.n_uavs,
               "model": f"{spec.model}-{spec.input_size}",
               "routes": "planned" if mission is not None else "random",
-              "methods": {m: s.to_dict() for m, s in summary.items()}}
+              "methods": {m: {**s.to_dict(), **({"expert": experts[m]} if m in experts else {})}
+                          for m, s in summary.items()}}
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / "eval.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -110,15 +116,17 @@ def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Pa
         return
     table = Table(title=f"{states} held-out states, N = {spec.n_uavs}, {report['model']}, "
                         f"{report['routes']} routes, seed {seed}")
-    for col in ("method", "utility", "vs oracle", "95% CI", "AoI s", "completion",
-                "energy var", "seeds"):
+    for col in ("method", "expert", "utility", "vs oracle", "95% CI", "gap closed", "AoI s",
+                "completion", "energy var", "seeds"):
         table.add_column(col, justify="left" if col == "method" else "right")
     for m, s in summary.items():
-        table.add_row(m, f"{s.utility:.4f}", f"{100 * s.utility_vs_oracle:.1f} %",
-                      f"{100 * s.ci95[0]:.1f}-{100 * s.ci95[1]:.1f} %", f"{s.aoi_s:.4f}",
+        table.add_row(m, experts.get(m, "-"), f"{s.utility:.4f}",
+                      f"{100 * s.utility_vs_oracle:.1f} %",
+                      f"{100 * s.ci95[0]:.1f}-{100 * s.ci95[1]:.1f} %",
+                      f"{100 * s.gap_closed:.1f} %", f"{s.aoi_s:.4f}",
                       f"{100 * s.completion_rate:.1f} %", f"{s.energy_variance:.2e}",
                       str(s.seeds))
-    console = Console(width=max(Console().width, 110))
+    console = Console(width=max(Console().width, 132))
     console.print(table)
     console.print(f"wrote {out / 'eval.json'} and plots in {out}", highlight=False)
 

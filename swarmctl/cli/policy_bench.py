@@ -30,8 +30,10 @@ def decision_ms(policy: object, observations: dict, repeats: int) -> float:
 @click.option("--states", type=click.IntRange(2), default=50, show_default=True,
               help="Held-out states for the end-of-training utility.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--expert", type=click.Choice(["none", "oracle"]), default="oracle",
+              show_default=True, help="As `swarmctl train --expert`.")
 @click.option("--json", "as_json", is_flag=True)
-def policy_bench(episodes: int, states: int, seed: int, as_json: bool) -> None:
+def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bool) -> None:
     """Utility vs the oracle after training, ms per update and per decision, per actor."""
     import numpy as np
     import torch
@@ -47,7 +49,8 @@ def policy_bench(episodes: int, states: int, seed: int, as_json: bool) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for actor, steps in VARIANTS:
             out = Path(tmp) / f"{actor}-{steps}"
-            config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1))  # type: ignore[arg-type]
+            config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1),  # type: ignore[arg-type]
+                                  expert=expert)
             train(spec.make, config, episodes, seed, out, algo=actor)
             log = read_log(out / "episodes.csv")
             policy = load_policy(out)
@@ -62,18 +65,21 @@ def policy_bench(episodes: int, states: int, seed: int, as_json: bool) -> None:
             rows.append({"actor": "MLP" if actor == "mlp" else f"diffusion T={steps}",
                          "utility": summary.utility,
                          "utility_vs_oracle": summary.utility_vs_oracle,
+                         "gap_closed": summary.gap_closed,
                          "update_ms": float(np.mean(update)) if update else None,
                          "decision_ms": ms})
     if as_json:
         click.echo(json.dumps({"episodes": episodes, "states": states, "seed": seed,
-                               "rows": rows}, indent=1))
+                               "expert": expert, "rows": rows}, indent=1))
         return
-    table = Table(title=f"actor ablation: {episodes} episodes of training, {states} held-out "
-                        f"states, N = {spec.n_uavs}, {spec.model}-{spec.input_size}")
-    for col in ("actor", "utility", "vs oracle", "ms/update", "ms/decision"):
+    table = Table(title=f"actor ablation: {episodes} episodes of training (expert {expert}), "
+                        f"{states} held-out states, N = {spec.n_uavs}, "
+                        f"{spec.model}-{spec.input_size}")
+    for col in ("actor", "utility", "vs oracle", "gap closed", "ms/update", "ms/decision"):
         table.add_column(col, justify="left" if col == "actor" else "right")
     for r in rows:
         table.add_row(r["actor"], f"{r['utility']:.4f}", f"{100 * r['utility_vs_oracle']:.1f} %",
+                      f"{100 * r['gap_closed']:.1f} %",
                       "-" if r["update_ms"] is None else f"{r['update_ms']:.1f}",
                       f"{r['decision_ms']:.3f}")
     Console(width=max(Console().width, 90)).print(table)

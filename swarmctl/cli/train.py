@@ -16,7 +16,7 @@ from swarmctl.errors import UserError
 
 ALGOS = {"gdm-maddpg": "diffusion", "maddpg": "mlp"}
 """CLI name -> actor kind."""
-DEFAULT_EPISODES = 100
+DEFAULT_EPISODES = 80
 SWEEPS = {
     "lr": ("learning rate", {"1e-2": {"lr_actor": 1e-2, "lr_critic": 1e-2},
                              "1e-3": {"lr_actor": 1e-3, "lr_critic": 1e-3},
