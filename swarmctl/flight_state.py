@@ -17,6 +17,7 @@ MISSION_CURRENT: once the vehicle works on item c, every flown item before c was
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from pymavlink import mavutil
@@ -31,6 +32,8 @@ RTL_MODE = 6
 GROUND_M = 0.3
 """Below this height above home a vehicle counts as on the ground."""
 MIN_RATE_WINDOW_S = 0.2
+STAMP_WINDOW = 40
+"""Recent vehicle-stamped messages (about 2 s at 20 Hz) that `sim_now` extrapolates from."""
 """Wall seconds of stamps needed before the sim/wall rate is estimated from them."""
 
 
@@ -84,7 +87,8 @@ class VehicleState:
     """Set by the controller when it sends the vehicle home itself (not a failsafe)."""
     _on_ground_s: float | None = None
     _first_stamp: tuple[float, float] | None = None
-    _last_stamp: tuple[float, float] | None = None
+    _recent_stamps: deque[tuple[float, float]] = field(
+        default_factory=lambda: deque(maxlen=STAMP_WINDOW))
     _speedup: float | None = None
 
     @property
@@ -101,11 +105,16 @@ class VehicleState:
         return self.track[-1] if self.track else None
 
     def sim_now(self, wall: float) -> float | None:
-        """Simulated time at wall time `wall`, extrapolated from the latest stamp."""
-        if self._last_stamp is None:
+        """Simulated time at wall time `wall`, extrapolated from the recent stamps.
+
+        A packet is only ever read late (a busy loop leaves it in the socket buffer), never
+        early, so each stamp's (sim, wall) pair under-reads the clock by its delay; the
+        least-delayed recent one (the largest extrapolation) is the best estimate.
+        """
+        if not self._recent_stamps:
             return None
-        sim, at = self._last_stamp
-        return sim + max(0.0, wall - at) * (self._speedup or 1.0)
+        rate = self._speedup or 1.0
+        return max(sim + max(0.0, wall - at) * rate for sim, at in self._recent_stamps)
 
     def feed(self, msg: mavlink.MAVLink_message, wall: float) -> list[Reached]:
         """Update from one message; return the items it shows reached (in order)."""
@@ -139,7 +148,7 @@ class VehicleState:
         first_sim, first_wall = self._first_stamp
         if wall - first_wall >= MIN_RATE_WINDOW_S and sim > first_sim:
             self._speedup = (sim - first_sim) / (wall - first_wall)
-        self._last_stamp = (sim, wall)
+        self._recent_stamps.append((sim, wall))
 
     def _heartbeat(self, msg: mavlink.MAVLink_message, wall: float) -> None:
         self.custom_mode = msg.custom_mode
