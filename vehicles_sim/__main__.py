@@ -13,12 +13,10 @@ import click
 from vehicles_sim import runner
 from vehicles_sim.clock import MAX_SPEEDUP, MIN_SPEEDUP
 from vehicles_sim.swarm import (
-    DEFAULT_HOME,
     GCS_PORT,
     LISTEN_BASE_PORT,
     OFFBOARD_BASE_PORT,
     Swarm,
-    SwarmConfig,
 )
 
 
@@ -43,12 +41,10 @@ def main(index: int, vehicles: int, speedup: float, home: str | None, spacing: f
          params: tuple[str, ...]) -> None:
     """Run simulated MAVLink vehicles until Ctrl-C or SIGTERM."""
     try:
-        config = SwarmConfig(
-            vehicles=vehicles, first_index=index, speedup=speedup,
-            home=runner.parse_home(home) if home else DEFAULT_HOME, spacing_m=spacing,
-            offboard_base_port=offboard_port or None, gcs_port=gcs_port or None,
-            listen_base_port=listen_port, params=runner.parse_params(params),
-            rates_hz=runner.position_rate(position_rate))
+        config = runner.swarm_config(
+            vehicles=vehicles, first_index=index, speedup=speedup, home=home, spacing=spacing,
+            offboard_port=offboard_port, gcs_port=gcs_port, listen_port=listen_port,
+            position_rate_hz=position_rate, params=params)
         swarm = Swarm(config)
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicles_sim.params import SPECS_BY_NAME
-from vehicles_sim.swarm import DEFAULT_HOME, Swarm
+from vehicles_sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig
 
 
 def parse_home(text: str) -> tuple[float, float, float]:
@@ -49,6 +49,19 @@ def parse_params(pairs: Iterable[str]) -> dict[str, float]:
                              f"[{spec.low:g}, {spec.high:g}] ({spec.doc})")
         params[spec.name] = number
     return params
+
+
+def swarm_config(*, vehicles: int, speedup: float, home: str | None, spacing: float,
+                 offboard_port: int, gcs_port: int, listen_port: int, position_rate_hz: float,
+                 params: Iterable[str], first_index: int = 0) -> SwarmConfig:
+    """The runners' options (0 = off for the two send ports) as a SwarmConfig; ValueError
+    names the option that is wrong."""
+    return SwarmConfig(
+        vehicles=vehicles, first_index=first_index, speedup=speedup,
+        home=parse_home(home) if home else DEFAULT_HOME, spacing_m=spacing,
+        offboard_base_port=offboard_port or None, gcs_port=gcs_port or None,
+        listen_base_port=listen_port, params=parse_params(params),
+        rates_hz=position_rate(position_rate_hz))
 
 
 def position_rate(rate_hz: float) -> dict[int, float]:

@@ -32,15 +32,13 @@ def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboar
         gcs_port: int, listen_port: int, position_rate: float, params: tuple[str, ...]) -> None:
     """Run N simulated vehicles in this process until Ctrl-C or SIGTERM."""
     from vehicles_sim import runner
-    from vehicles_sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig
+    from vehicles_sim.swarm import Swarm
 
     try:
-        config = SwarmConfig(
-            vehicles=vehicles, speedup=speedup,
-            home=runner.parse_home(home) if home else DEFAULT_HOME, spacing_m=spacing,
-            offboard_base_port=offboard_port or None, gcs_port=gcs_port or None,
-            listen_base_port=listen_port, params=runner.parse_params(params),
-            rates_hz=runner.position_rate(position_rate))
+        config = runner.swarm_config(
+            vehicles=vehicles, speedup=speedup, home=home, spacing=spacing,
+            offboard_port=offboard_port, gcs_port=gcs_port, listen_port=listen_port,
+            position_rate_hz=position_rate, params=params)
         swarm = Swarm(config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
