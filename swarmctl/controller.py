@@ -188,6 +188,7 @@ class Controller:
     async def _start(self, link: SwarmLink) -> None:
         """Arm and start every vehicle at once (one gather), so the formation leaves together."""
         ready = self.flying
+        await self._hear_clocks(ready)
         for sysid in ready:
             self.record.states[sysid].started = True
         self._t0 = time.monotonic()
@@ -199,6 +200,16 @@ class Controller:
             elif isinstance(result, BaseException):
                 raise result
         self.notify(f"started {len(self.flying)} vehicles")
+
+    async def _hear_clocks(self, sysids: list[int]) -> None:
+        """Wait (bounded) until the ground port knows each vehicle's clock, offset and rate:
+        the report's time 0 is read off the leader's clock when its start is acknowledged,
+        and a link that answers before then would leave it undated, or extrapolated at 1x
+        (seconds early at a high speed-up)."""
+        deadline = time.monotonic() + self.config.connect_timeout_s
+        while time.monotonic() < deadline and not all(
+                self.record.states[s].clock_known for s in sysids):
+            await asyncio.sleep(0.01)
 
     async def _start_one(self, link: SwarmLink, sysid: int) -> None:
         """Start one vehicle; the leader's accepted start is time 0 of the report.

@@ -104,6 +104,11 @@ class VehicleState:
     def position(self) -> TrackPoint | None:
         return self.track[-1] if self.track else None
 
+    @property
+    def clock_known(self) -> bool:
+        """Stamps have been heard long enough (MIN_RATE_WINDOW_S) to know the clock's rate."""
+        return self._speedup is not None
+
     def sim_now(self, wall: float) -> float | None:
         """Simulated time at wall time `wall`, extrapolated from the recent stamps.
 
