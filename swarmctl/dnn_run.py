@@ -23,9 +23,10 @@ from swarmctl.errors import UserError
 from swarmctl.mission import Mission
 from swarmctl.route import Route
 
-DEFAULT_POLICY = "greedy"
-"""The policy a run decides with. Switch to "default" (the trained GDM-MADDPG checkpoint
-of `policies.checkpoint`) once `policies/pretrained/gdm-maddpg` ships."""
+DEFAULT_POLICY = "auto"
+"""The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
+and DNN), else the greedy baseline; the report names the one used."""
+FALLBACK_POLICY = "greedy"
 BUS_FILE = "bus.json"
 
 
@@ -34,18 +35,43 @@ def run_name(mission: Mission) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", mission.name).strip("-") or "run"
 
 
-def make_policy(name: str, env: Any) -> Any:
-    """A baseline by name (it reads the env's exact state), else a checkpoint directory."""
+def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:
+    """The shipped GDM-MADDPG policy (`default` first) trained for this N and DNN, if any."""
+    from policies.checkpoint import DEFAULT_POLICY as SHIPPED_DEFAULT
+    from policies.checkpoint import POLICY_META, PRETRAINED_DIR, read_policy_meta
+
+    names = sorted(p.parent.name for p in PRETRAINED_DIR.glob(f"*/{POLICY_META}"))
+    names.sort(key=lambda name: name != SHIPPED_DEFAULT)
+    for name in names:
+        meta = read_policy_meta(name)
+        env = meta.env
+        if (meta.algo == "gdm-maddpg" and env.get("n_uavs") == n_uavs
+                and env.get("model") == model and env.get("input_size") == input_size):
+            return name
+    return None
+
+
+def make_policy(name: str, env: Any) -> tuple[Any, str]:
+    """(policy, its name): a baseline by name (it reads the env's exact state), `auto`, or a
+    checkpoint, refused with a clear message when it was trained for another swarm."""
     from policies.baselines import BASELINES
+    from policies.checkpoint import load_policy, read_policy_meta
 
+    n_uavs = env.config.system.n_uavs
+    (model, input_size), = env.config.models
+    if name == DEFAULT_POLICY:
+        name = shipped_policy_for(n_uavs, model, input_size) or FALLBACK_POLICY
     if name in BASELINES:
-        return BASELINES[name](env)
-    from policies.checkpoint import load_policy
-
+        return BASELINES[name](env), name
     try:
-        return load_policy(name)
+        meta = read_policy_meta(name)
     except FileNotFoundError as exc:
         raise UserError(f"--policy {name}: {exc}") from None
+    trained = (meta.env.get("n_uavs"), meta.env.get("model"), meta.env.get("input_size"))
+    if trained != (n_uavs, model, input_size):
+        raise UserError(f"--policy {name}: trained for N={trained[0]}, {trained[1]}@{trained[2]};"
+                        f" this mission flies N={n_uavs}, {model}@{input_size}")
+    return load_policy(name), name
 
 
 @dataclass(frozen=True)
@@ -90,7 +116,8 @@ class DnnRun:
         self._stack.callback(session.close)
         stream = TaskStream(self.route, m.swarm.vehicles, m.speed_mps, spec.model,
                             spec.input_size)
-        slot = PolicySlot(BUILTIN_VERSION, make_policy(o.policy, stream.env))
+        policy, self.policy_name = make_policy(o.policy, stream.env)
+        slot = PolicySlot(BUILTIN_VERSION, policy)
         agent = PolicyAgent(session, spec.run, 0, slot, key, *spec.shapes,
                             build=policy_from_weights)
         self._stack.callback(agent.close)
@@ -99,7 +126,7 @@ class DnnRun:
                                    router=o.connect is not None)
             self._stack.callback(fleet.close)
         stage = DnnStage(session, spec, stream, slot, tasks_per_target=m.bus.tasks_per_target,
-                         policy_name=o.policy, notify=self.notify)
+                         policy_name=self.policy_name, notify=self.notify)
         stage.resend_policy = lambda: agent.accepted
         self._stack.callback(stage.close)  # before the fleet: its tokens' goodbyes are no news
         self.stage = stage

@@ -110,8 +110,9 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="Join this zenoh router instead of peer mode on loopback (overrides the "
               "mission's bus.connect).")
 @click.option("--policy", default=None,
-              help="Task-assignment policy: greedy, oracle, ... or a checkpoint directory "
-              "(default: greedy until a trained default ships).")
+              help="Task-assignment policy: auto (the shipped GDM-MADDPG policy trained for "
+              "this N and DNN, else greedy), greedy, oracle, ..., default, or a checkpoint "
+              "directory.  [default: auto]")
 @click.option("--policy-key", type=click.Path(path_type=Path), default=None,
               help="HMAC key file that pushed policies must be signed with.")
 @click.option("--dnn/--no-dnn", default=True, show_default=True,
