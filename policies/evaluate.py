@@ -133,10 +133,17 @@ def summarise(results: Mapping[str, list[Scores]], seed: int = 0,
 
 def by_task_size(results: Mapping[str, list[Scores]], bins: int = 4
                  ) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]]]:
-    """Fig. 8's data: AoI, completion rate and utility per task-size bin (bin centres, GB)."""
+    """Fig. 8's data: AoI, completion rate and utility per task-size bin (bin centres, GB).
+
+    Bins are quantiles of the sizes seen; a planned route has few distinct sizes, so bins
+    that would be empty are dropped rather than averaged over nothing.
+    """
     sizes = results["oracle"][0].task_gb
     edges = np.quantile(sizes, np.linspace(0, 1, bins + 1))
     which = np.clip(np.searchsorted(edges, sizes, side="right") - 1, 0, bins - 1)
+    kept = [b for b in range(bins) if np.any(which == b)]
+    which = np.searchsorted(kept, which)
+    bins = len(kept)
     centres = np.array([sizes[which == b].mean() for b in range(bins)])
     table: dict[str, dict[str, np.ndarray]] = {}
     for name, runs in results.items():
