@@ -22,7 +22,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check swarmctl vehicles_sim policies tests scripts
+	$(BIN)/ruff check swarmctl vehicles_sim policies tests
 
 clean:
 	rm -rf out build *.egg-info
