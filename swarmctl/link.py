@@ -33,7 +33,10 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 RETRIES = 4
 """Tries of a command or an upload that timed out (a lossy link); refusals are not retried."""
-RETRIED = frozenset({"TIMEOUT", "BUSY", "CONNECTION_ERROR", "UNKNOWN", "NO_SYSTEM"})
+RETRIED = frozenset({"TIMEOUT", "BUSY", "CONNECTION_ERROR", "UNKNOWN", "NO_SYSTEM",
+                     "TRANSFER_CANCELLED"})
+"""TRANSFER_CANCELLED is the vehicle giving up on items that never arrived (its re-requests
+all lost), not a refusal of the mission: the upload is tried again from the start."""
 KNOWN_AUTOPILOTS = ("ARDUPILOT", "PX4")
 
 
