@@ -134,7 +134,7 @@ def hotswap_section(opts: BenchOptions) -> list[Section]:
         rows = hotswap_rows(fleet, rounds)
     row = rows[0]
     met = row["swap_max_ms"] < HOTSWAP_TARGET_MS and row["lost"] == row["mixed"] == 0
-    notes = [f"{rounds} pushes while the leader decides in a loop; every decision checked "
+    notes = [f"{rounds} pushes while the leader decides at 1 kHz; every decision checked "
              "against the policy of the version it reports",
              f"slowest swap {row['swap_max_ms']:.0f} ms, {row['lost']} lost, {row['mixed']} "
              f"mixed (target under {HOTSWAP_TARGET_MS:g} ms, 0, 0): "

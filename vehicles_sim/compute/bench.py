@@ -42,6 +42,10 @@ from vehicles_sim.compute.vehicle import DnnSpec
 RUN = "bench"
 MODEL, SIZE = "yolov5s", 640
 KEY = b"swarmctl bench bus hot-swap key"
+DECISION_PERIOD_S = 0.001
+"""The hot-swap bench's leader decides at 1 kHz, 100x the environment's 0.1 s cycle. A loop
+with no pause (~200 000 decisions/s) held the GIL from the pusher and the ack callbacks in the
+same process and turned their wake-ups into seconds-long tails."""
 
 
 def even_cuts(n_stages: int) -> tuple[int, ...]:
@@ -303,6 +307,7 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
             (policy, _), version = slot.decide(
                 lambda p: (p, p.act(obs) if p is not None else None))
             decisions.append((version, policy))
+            time.sleep(DECISION_PERIOD_S)
 
     took = []
     with tempfile.TemporaryDirectory() as tmp:
