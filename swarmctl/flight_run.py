@@ -23,9 +23,8 @@ from swarmctl.report import build_report
 from swarmctl.route import Route
 from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim import ports
+from vehicles_sim.swarm import GCS_PORT, OFFBOARD_BASE_PORT
 
-OFFBOARD_BASE_PORT = 14540
-GCS_PORT = 14550
 PARKING_SPACING_M = 5.0
 """Embedded vehicles stand this far apart on the ground, east of home, as `swarmctl sim`."""
 
