@@ -80,6 +80,8 @@ class VehicleState:
     landed_wall: float | None = None
     battery_wall: float | None = None
     """Wall receive time of the latest BATTERY_STATUS (the report waits for one after landing)."""
+    mission_current_wall: float | None = None
+    """Wall receive time of the latest MISSION_CURRENT (likewise)."""
     last_heard_wall: float | None = None
     started: bool = False
     """Set by the controller once the mission was started; progress counts from then on."""
@@ -96,9 +98,14 @@ class VehicleState:
         return len(self.reached)
 
     @property
-    def battery_read_after_landing(self) -> bool:
-        return (self.landed_wall is not None and self.battery_wall is not None
-                and self.battery_wall > self.landed_wall)
+    def settled_after_landing(self) -> bool:
+        """A battery reading and a MISSION_CURRENT were both heard after the landing: the
+        final energy is known, and so is the mission's last progress even when the last
+        MISSION_ITEM_REACHED was lost (MISSION_CURRENT recovers it, `_current`)."""
+        landed = self.landed_wall
+        return (landed is not None
+                and self.battery_wall is not None and self.battery_wall > landed
+                and self.mission_current_wall is not None and self.mission_current_wall > landed)
 
     @property
     def position(self) -> TrackPoint | None:
@@ -214,6 +221,7 @@ class VehicleState:
         if not self.started:
             return []
         self.current_seq = msg.seq
+        self.mission_current_wall = wall
         complete = getattr(msg, "mission_state", 0) == MISSION_STATE_COMPLETE
         self.mission_complete = self.mission_complete or complete
         if complete and self.flown_seqs:

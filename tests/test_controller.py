@@ -180,7 +180,7 @@ async def test_mission_completes_under_20_percent_loss_each_way() -> None:
     route, _, report, truth = await fly(
         mission, [{"first_index": 0, "vehicles": 3, "faults": faults,
                    "request_timeout_s": 0.3}], speedup=100.0)
-    assert {v["status"] for v in report["vehicles"].values()} == {"completed"}
+    assert {v["status"] for v in report["vehicles"].values()} == {"completed"}, report["vehicles"]
     assert all(r.mission_state == "COMPLETE" for r in truth.values())
     reached = [t["reached_s"] for t in report["targets"]]
     assert None not in reached and reached == sorted(reached)
