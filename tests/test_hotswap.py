@@ -52,7 +52,8 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         tampered = good[:-100] + bytes([good[-100] ^ 1]) + good[-99:]
         session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub]))
         pusher = Pusher(session, dnn.spec.run)
-        refused, _ = pusher.push(tampered, 2, set(range(4)), timeout_s=5, resend_s=5)
+        # A fresh peer's first put can go out before its routes to every vehicle exist: resend.
+        refused, _ = pusher.push(tampered, 2, set(range(4)), timeout_s=5, resend_s=0.5)
         assert {v: (a.running, a.reason) for v, a in refused.items()} == {
             v: (1, "bad-signature") for v in range(4)}
         pusher.close()
