@@ -21,7 +21,7 @@ from safetensors.numpy import save_file as save_numpy
 from safetensors.torch import load_file, save_file
 
 from policies.actors import make_actor
-from policies.maddpg import MADDPG, ActorPolicy, MADDPGConfig
+from policies.maddpg import MADDPG, ActorPolicy, MADDPGConfig, actor_input_dim
 from policies.replay import ReplayBuffer
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
@@ -84,14 +84,21 @@ def read_policy_meta(name: str | Path) -> PolicyMeta:
     return PolicyMeta.from_json(path.read_text())
 
 
-def load_policy(name: str | Path = "default") -> ActorPolicy:
-    """The policy in a directory (or `default`, a shipped one) as a ready `Policy`."""
-    meta = read_policy_meta(name)
+def build_actor(meta: PolicyMeta) -> torch.nn.Module:
+    """The untrained network `meta` describes (load its weights next)."""
     cfg = meta.config
-    actor = make_actor(cfg.actor, meta.obs_dim + len(meta.agents), meta.n_actions,
-                       hidden=cfg.hidden, steps=cfg.diffusion_steps)
+    return make_actor(cfg.actor, actor_input_dim(cfg, len(meta.agents), meta.obs_dim,
+                                                 meta.n_actions),
+                      meta.n_actions, hidden=cfg.hidden, steps=cfg.diffusion_steps)
+
+
+def load_policy(name: str | Path = "default", env: Any = None) -> ActorPolicy:
+    """The policy in a directory (or `default`, a shipped one) as a ready `Policy`; `env`
+    (whose `.decision` it reads) is needed by the pipeline decoder."""
+    meta = read_policy_meta(name)
+    actor = build_actor(meta)
     actor.load_state_dict(load_file(str(resolve_policy_dir(name) / POLICY_WEIGHTS)))
-    return ActorPolicy(actor, meta.agents)
+    return ActorPolicy(actor, meta.agents, meta.config.decoder, env)
 
 
 def save_training(directory: Path, learner: MADDPG, replay: ReplayBuffer,
@@ -109,7 +116,9 @@ def save_training(directory: Path, learner: MADDPG, replay: ReplayBuffer,
         groups[name] = state["param_groups"]
     _atomic(directory / TRAIN_TENSORS, lambda p: save_file(tensors, str(p)))
     _atomic(directory / TRAIN_REPLAY, lambda p: save_numpy(replay.arrays(), str(p)))
-    meta = {"counters": counters, "replay_cursor": replay.cursor, "param_groups": groups,
+    meta = {"counters": counters, "replay_cursor": replay.cursor, "replay_count": replay.count,
+            "steps_cursor": replay.steps.cursor if replay.steps is not None else 0,
+            "param_groups": groups,
             "np_rng": np_rng.bit_generator.state}
     _atomic(directory / TRAIN_META, lambda p: p.write_text(json.dumps(meta)))
 
@@ -132,7 +141,8 @@ def load_training(directory: Path, learner: MADDPG, replay: ReplayBuffer,
                 idx, _, slot = rest.partition(".")
                 state.setdefault(int(idx), {})[slot] = value
         opt.load_state_dict({"state": state, "param_groups": meta["param_groups"][name]})
-    replay.restore(load_numpy(str(directory / TRAIN_REPLAY)), meta["replay_cursor"])
+    replay.restore(load_numpy(str(directory / TRAIN_REPLAY)), meta["replay_cursor"],
+                   meta["replay_count"], meta["steps_cursor"])
     np_rng.bit_generator.state = meta["np_rng"]
     return meta["counters"]
 

@@ -91,13 +91,21 @@ class EpsilonNet(nn.Module):
         a = self.action_dim
         return F.linear(obs, first.weight[:, a:a + obs.shape[1]], first.bias)
 
+    def embed(self, t: Tensor) -> Tensor:
+        """The step embedding MLP(sinusoidal(t)), (len(t), t_dim)."""
+        return self.t_mlp(timestep_embedding(t, self.t_dim))
+
     def forward(self, x_t: Tensor, cond: Tensor, t: Tensor) -> Tensor:
         """eps_theta from x_t, `condition(g)` and the steps t (one per row)."""
+        return self.predict(x_t, cond, self.embed(t))
+
+    def predict(self, x_t: Tensor, cond: Tensor, emb: Tensor) -> Tensor:
+        """eps_theta from x_t, `condition(g)` and the step embeddings `embed(t)`."""
         first = self.net[0]
-        emb = self.t_mlp(timestep_embedding(t, self.t_dim))
         a = self.action_dim
         h = cond + F.linear(x_t, first.weight[:, :a]) + F.linear(emb, first.weight[:, -self.t_dim:])
-        return self.net[1:](h)
+        _, act1, hidden, act2, out = self.net  # not self.net[1:]: slicing builds a Sequential
+        return out(act2(hidden(act1(h))))
 
 
 class Diffusion(nn.Module):
@@ -116,18 +124,30 @@ class Diffusion(nn.Module):
     def steps(self) -> int:
         return int(self.betas.shape[0])
 
-    def sample(self, obs: Tensor, x_T: Tensor | None = None) -> Tensor:
-        """x_0 from x_T ~ N(0, I) in T reverse steps, conditioned on `obs` (B, obs_dim)."""
+    def sample(self, obs: Tensor, x_T: Tensor | None = None, stochastic: bool = True) -> Tensor:
+        """x_0 from x_T ~ N(0, I) in T reverse steps, conditioned on `obs` (B, obs_dim).
+
+        `stochastic=False` runs the noise-free chain: x_T = 0 (the prior's mean) and no z,
+        so one observation always gives the same x_0."""
         batch = obs.shape[0]
-        x = torch.randn(batch, self.action_dim) if x_T is None else x_T
+        if x_T is not None:
+            x = x_T
+        elif stochastic:
+            x = torch.randn(batch, self.action_dim)
+        else:
+            x = torch.zeros(batch, self.action_dim)
         cond = self.eps_net.condition(obs)
+        embs = self.eps_net.embed(torch.arange(1, self.steps + 1))  # all T steps in one call
+        # The step coefficients as Python floats, once per chain: the same float32 values as
+        # per-step tensor arithmetic, without a dozen tiny tensor ops per step.
+        eps_coef = (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist()
+        root_alpha = torch.sqrt(self.alphas).tolist()
+        sigma = torch.sqrt(self.betas).tolist()
         for k in reversed(range(self.steps)):
-            t = torch.full((1,), k + 1, dtype=torch.long)
-            eps = self.eps_net(x, cond, t)
-            beta, alpha, alpha_bar = self.betas[k], self.alphas[k], self.alpha_bars[k]
-            x = (x - beta / torch.sqrt(1.0 - alpha_bar) * eps) / torch.sqrt(alpha)
-            if k > 0:
-                x = x + torch.sqrt(beta) * torch.randn_like(x)
+            eps = self.eps_net.predict(x, cond, embs[k : k + 1])
+            x = (x - eps_coef[k] * eps) / root_alpha[k]
+            if k > 0 and stochastic:
+                x = x + sigma[k] * torch.randn_like(x)
         return x
 
     def denoising_loss(self, x_0: Tensor, obs: Tensor) -> Tensor:

@@ -8,6 +8,10 @@ differentiable for discrete actions (no Gumbel relaxation). The N critics share 
 (3 x 256, Section 7.1) with the agent's one-hot index as input. The actor is shared too
 (parameter sharing): its input is the agent's own observation plus the same one-hot, so one
 network learns every agent's role from N times the data. Target copies follow by soft updates.
+
+Two decoders turn the actor's scores into a joint action (`MADDPGConfig.decoder`):
+`independent`, every agent's arg-max over its own cuts (Algorithm 2 as written), and
+`pipeline` (`policies.pipeline`), the agents deciding in the order the data reaches them.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -24,7 +28,11 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from policies.actors import ActorKind, make_actor
-from policies.replay import Batch
+from policies.env.decision import DecisionState
+from policies.pipeline import context_dim, decode
+from policies.replay import Batch, StepBatch
+
+Decoder = Literal["independent", "pipeline"]
 
 
 @dataclass
@@ -78,6 +86,17 @@ class MADDPGConfig:
     (MLP, so the comparison stays fair); the critic's -Q term is kept."""
     grad_clip: float = 10.0
     """Max gradient norm of actor and critic updates."""
+    decoder: Decoder = "independent"
+    """'independent': each agent's arg-max over its cuts from its observation alone (Algorithm
+    2 on any env). 'pipeline': the agents decide in pipeline order with the holder's context
+    and masked constraints (`policies.pipeline`, `SwarmEnv` only); it needs an expert, whose
+    decoding steps are the labels. `swarmctl train --expert oracle` picks it."""
+    step_batch_size: int = 256
+    """Pipeline decoder: expert decoding steps per actor update (N actor rows each, so 256
+    steps cost the actor what 2 304 agent rows do)."""
+    q_weight: float = 0.1
+    """Pipeline decoder: weight of the critic's -Q term against the imitation of the expert's
+    steps (cross-entropy through the actor, plus Eq. 29 for the diffusion actor)."""
 
 
 def epsilon(config: MADDPGConfig, step: int) -> float:
@@ -117,8 +136,9 @@ class MADDPG:
     def __init__(self, n_agents: int, obs_dim: int, n_actions: int, config: MADDPGConfig):
         self.n_agents, self.obs_dim, self.n_actions = n_agents, obs_dim, n_actions
         self.config = config
-        self.actor = make_actor(config.actor, obs_dim + n_agents, n_actions,
-                                hidden=config.hidden, steps=config.diffusion_steps)
+        self.pipeline = config.decoder == "pipeline"
+        self.actor = make_actor(config.actor, actor_input_dim(config, n_agents, obs_dim, n_actions),
+                                n_actions, hidden=config.hidden, steps=config.diffusion_steps)
         self.critic = CentralCritic(n_agents, obs_dim, n_actions, config.hidden)
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
@@ -126,19 +146,29 @@ class MADDPG:
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, explore_eps: float, rng: np.random.Generator) -> np.ndarray:
-        """Every agent's action for one step; obs (N, obs_dim). Epsilon-greedy per agent."""
-        scores = self.actor(with_agent_ids(torch.as_tensor(obs)))
-        actions = scores.argmax(dim=-1).numpy()
+    def act(self, obs: np.ndarray, explore_eps: float, rng: np.random.Generator,
+            state: DecisionState | None = None) -> np.ndarray:
+        """Every agent's action for one step; obs (N, obs_dim). Epsilon-greedy per agent.
+        The pipeline decoder also reads the decision `state` (the stage terms)."""
+        return self.explore(self.greedy(obs, state), explore_eps, rng)
+
+    def greedy(self, obs: np.ndarray, state: DecisionState | None = None) -> np.ndarray:
+        """The joint action the actor picks, without exploration."""
+        return decide(self.actor, self.config.decoder, obs, state)
+
+    def explore(self, greedy: np.ndarray, explore_eps: float,
+                rng: np.random.Generator) -> np.ndarray:
+        """Epsilon-greedy per agent around `greedy`."""
         explore = rng.random(self.n_agents) < explore_eps
         random_actions = rng.integers(0, self.n_actions, size=self.n_agents)
-        return np.where(explore, random_actions, actions)
+        return np.where(explore, random_actions, greedy)
 
-    def update(self, batch: Batch) -> dict[str, float]:
+    def update(self, batch: Batch, steps: StepBatch | None = None) -> dict[str, float]:
         """Critic regression to the target value, then the actor ascends Q (Algorithm 2).
 
         The critic and actor are shared, so each sampled transition trains them for one agent
         n drawn at random: an unbiased estimate of the sum over agents at 1/N of the cost.
+        The pipeline decoder's actor learns from `steps` (expert decoding steps) instead.
         """
         cfg = self.config
         obs = torch.as_tensor(batch.obs)
@@ -151,8 +181,11 @@ class MADDPG:
         not_done = 1.0 - torch.as_tensor(batch.dones)
 
         with torch.no_grad():
-            next_taken = self.target_actor(with_agent_ids(next_obs).flatten(0, 1)).argmax(-1)
-            next_taken = next_taken.view_as(taken)
+            if self.pipeline:  # decoding needs the next state's stage terms: stored greedy
+                next_taken = torch.as_tensor(batch.next_actions).clamp(min=0)
+            else:
+                next_taken = self.target_actor(with_agent_ids(next_obs).flatten(0, 1)).argmax(-1)
+                next_taken = next_taken.view_as(taken)
             next_actions = F.one_hot(next_taken, self.n_actions).float()
             next_q = self.target_critic(next_obs, next_actions, agent)
             next_q = next_q.gather(1, next_taken[rows, agent][:, None]).squeeze(1)
@@ -165,6 +198,22 @@ class MADDPG:
         nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.grad_clip)
         self.critic_opt.step()
 
+        if self.pipeline:
+            actor_loss, denoise_loss = self._pipeline_actor_step(steps)
+        else:
+            actor_loss, denoise_loss = self._independent_actor_step(obs, actions, agent, reward,
+                                                                   q_all, batch)
+        soft_update(self.target_critic, self.critic, cfg.tau)
+        soft_update(self.target_actor, self.actor, cfg.tau)
+        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
+                "denoise_loss": denoise_loss.item()}
+
+    def _independent_actor_step(self, obs: Tensor, actions: Tensor, agent: Tensor,
+                                reward: Tensor, q_all: Tensor, batch: Batch
+                                ) -> tuple[Tensor, Tensor]:
+        """Algorithm 2's actor step for agent n: ascend E_{softmax(x_0)} Q_n, plus Eq. 29."""
+        cfg = self.config
+        rows = torch.arange(obs.shape[0])
         actor_obs = with_agent_ids(obs)[rows, agent]
         log_probs = F.log_softmax(self.actor(actor_obs), dim=-1)
         probs = log_probs.exp()
@@ -177,11 +226,41 @@ class MADDPG:
         (actor_loss + cfg.denoise_weight * denoise_loss).backward()
         nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
         self.actor_opt.step()
+        return actor_loss, denoise_loss
 
-        soft_update(self.target_critic, self.critic, cfg.tau)
-        soft_update(self.target_actor, self.actor, cfg.tau)
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
-                "denoise_loss": denoise_loss.item()}
+    def _pipeline_actor_step(self, steps: StepBatch | None) -> tuple[Tensor, Tensor]:
+        """The pipeline actor on expert steps: cross-entropy of the expert's move over the
+        masked (v, b) grid, through the whole reverse chain for the diffusion actor, plus
+        Eq. 29 on the move as x_0 (+1 at the move, -1 elsewhere), minus q_weight times the
+        holder's E_{b ~ pi} Q_holder(O, a_-holder, b), pi being the grid's marginal over b."""
+        cfg = self.config
+        if steps is None:
+            zero = torch.zeros(())
+            return zero, zero
+        obs = torch.as_tensor(steps.obs)
+        inputs = pipeline_inputs(obs, torch.as_tensor(steps.features))
+        batch, n, _ = inputs.shape
+        mask = torch.as_tensor(steps.mask)
+        label = torch.as_tensor(steps.label)
+        holder = torch.as_tensor(steps.holder)
+        scores = self.actor(inputs.flatten(0, 1)).view(batch, n, -1)
+        grid = scores.masked_fill(~mask, -1e9).flatten(1)
+        imitation = F.cross_entropy(grid, label)
+        with torch.no_grad():
+            taken = F.one_hot(torch.as_tensor(steps.actions), self.n_actions).float()
+            q_all = self.critic(obs, taken, holder)
+        marginal = grid.softmax(-1).view(batch, n, -1).sum(1)
+        expected_q = (marginal * q_all).sum(-1).mean() / (q_all.std() + 1e-6)
+        actor_loss = imitation - cfg.q_weight * expected_q
+        denoise_loss = torch.zeros(())
+        if cfg.actor == "diffusion" and cfg.denoise_weight > 0:
+            x_0 = 2.0 * F.one_hot(label, n * self.n_actions).float().view(batch * n, -1) - 1.0
+            denoise_loss = self._diffusion().denoising_loss(x_0, inputs.flatten(0, 1))
+        self.actor_opt.zero_grad()
+        (actor_loss + cfg.denoise_weight * denoise_loss).backward()
+        nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
+        self.actor_opt.step()
+        return actor_loss, denoise_loss
 
     def _denoise_loss(self, actor_obs: Tensor, actions: Tensor, rewards: Tensor,
                       batch: Batch) -> Tensor:
@@ -227,15 +306,55 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         t.lerp_(s, tau)
 
 
-class ActorPolicy:
-    """A trained actor as a `Policy`: `act(observations) -> actions`, greedy (no exploration)."""
+def actor_input_dim(config: MADDPGConfig, n_agents: int, obs_dim: int, n_actions: int) -> int:
+    """The actor's input: observation, agent one-hot and, pipeline decoder, the step context."""
+    extra = context_dim(n_agents, n_actions) if config.decoder == "pipeline" else 0
+    return obs_dim + n_agents + extra
 
-    def __init__(self, actor: nn.Module, agents: Sequence[str]):
+
+def pipeline_inputs(obs: Tensor, features: Tensor) -> Tensor:
+    """(..., N, obs_dim) observations and (..., N, context) step features -> actor rows."""
+    return torch.cat([with_agent_ids(obs), features.to(obs.dtype)], dim=-1)
+
+
+@torch.no_grad()
+def decide(actor: nn.Module, decoder: Decoder, obs: np.ndarray,
+           state: DecisionState | None) -> np.ndarray:
+    """The joint action (N,) the actor picks without exploration."""
+    obs_t = torch.as_tensor(obs)
+    if decoder == "independent":
+        return actor(with_agent_ids(obs_t)).argmax(dim=-1).numpy()
+    if state is None:
+        raise ValueError("the pipeline decoder needs the decision state (the stage terms)")
+
+    rows = with_agent_ids(obs_t)
+
+    def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        return actor(torch.cat([rows, torch.from_numpy(features)], dim=-1)).numpy()
+
+    return np.array(decode(state, score).to_actions(len(obs)))
+
+
+class ActorPolicy:
+    """A trained actor as a `Policy`: `act(observations) -> actions`, greedy (no exploration).
+
+    The pipeline decoder reads the decision state from `env.decision` at each call, as the
+    exact-state baselines do; a policy built without `env` (a follower that only holds the
+    swarm's policy) cannot decide with it."""
+
+    def __init__(self, actor: nn.Module, agents: Sequence[str], decoder: Decoder = "independent",
+                 env: Any = None):
         self.actor = actor.eval()
         self.agents = list(agents)
+        self.decoder = decoder
+        self.env = env
 
-    @torch.no_grad()
+    def bound(self, env: Any) -> ActorPolicy:
+        """The same actor deciding in `env`'s decisions."""
+        return ActorPolicy(self.actor, self.agents, self.decoder, env)
+
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, int]:
         obs = np.stack([np.asarray(observations[a], np.float32) for a in self.agents])
-        scores = self.actor(with_agent_ids(torch.as_tensor(obs)))
-        return {a: int(c) for a, c in zip(self.agents, scores.argmax(-1).tolist(), strict=True)}
+        state = self.env.decision if self.env is not None else None
+        actions = decide(self.actor, self.decoder, obs, state)
+        return {a: int(c) for a, c in zip(self.agents, actions.tolist(), strict=True)}

@@ -26,8 +26,10 @@ from policies.checkpoint import (
     save_policy,
     save_training,
 )
+from policies.env.assignment import Assignment
 from policies.maddpg import MADDPG, MADDPGConfig, epsilon
-from policies.replay import ReplayBuffer
+from policies.pipeline import context_dim, expert_steps, lookahead, step_features
+from policies.replay import ReplayBuffer, StepBuffer
 
 LOG_NAME = "episodes.csv"
 LOG_FIELDS = ("episode", "steps", "reward", "utility", "epsilon", "update_ms", "critic_loss",
@@ -35,21 +37,24 @@ LOG_FIELDS = ("episode", "steps", "reward", "utility", "epsilon", "update_ms", "
 
 EnvFactory = Callable[[], Any]
 """Builds a fresh ParallelEnv; called once per run (in the run's own process)."""
-Expert = Callable[[Any], np.ndarray]
-"""env -> the expert's joint action (N,) in the env's current decision."""
+Expert = Callable[[Any], Assignment]
+"""env -> the expert's assignment in the env's current decision."""
 
 
-def oracle_actions(env: Any) -> np.ndarray:
-    """The exact optimum of the env's current decision as a joint action (`--expert oracle`)."""
+def oracle_assignment(env: Any) -> Assignment:
+    """The exact optimum of the env's current decision (`--expert oracle`)."""
     from policies.env.decision import StageTable
     from policies.oracle import solve
 
-    state = env.decision
-    return np.array(solve(StageTable.build(state)).assignment.to_actions(state.n_uavs))
+    return solve(StageTable.build(env.decision)).assignment
 
 
-EXPERTS: dict[str, Expert | None] = {"none": None, "oracle": oracle_actions}
+EXPERTS: dict[str, Expert | None] = {"none": None, "oracle": oracle_assignment}
 """`MADDPGConfig.expert` -> how transitions are labelled."""
+
+STEPS_PER_TRANSITION = 4
+"""Step-buffer capacity per replay slot: an oracle pipeline averages about 3.5 decoding steps
+at N = 9 (one per stage, plus the leader's raw send)."""
 
 
 @dataclass(frozen=True)
@@ -88,13 +93,19 @@ def train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, 
     with the same count."""
     if config.expert not in EXPERTS:
         raise ValueError(f"unknown expert {config.expert!r}; known: {', '.join(EXPERTS)}")
+    if config.decoder == "pipeline" and config.expert == "none":
+        raise ValueError("the pipeline decoder learns from an expert's decoding steps: use "
+                         "expert 'oracle', or the 'independent' decoder for pure RL")
     seed_everything(seed, threads)
     env = make_env()
     agents = list(env.possible_agents)
     obs_dim = int(env.observation_space(agents[0]).shape[0])
     n_actions = int(env.action_space(agents[0]).n)
     learner = MADDPG(len(agents), obs_dim, n_actions, config)
-    replay = ReplayBuffer(config.buffer_size, len(agents), obs_dim)
+    steps = (StepBuffer(STEPS_PER_TRANSITION * config.buffer_size, len(agents),
+                        context_dim(len(agents), n_actions), n_actions)
+             if learner.pipeline else None)
+    replay = ReplayBuffer(config.buffer_size, len(agents), obs_dim, steps)
     rng = np.random.default_rng(seed)
     counters = {"episode": 0, "step": 0}
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -141,16 +152,24 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
     steps, total_reward, utilities = 0, 0.0, []
     update_s, losses = [], []
     eps = epsilon(cfg, counters["step"])
+    greedy = learner.greedy(obs, env.decision) if learner.pipeline else None
     while env.agents:
         eps = epsilon(cfg, counters["step"])
-        actions = learner.act(obs, eps, rng)
-        label = None if expert is None else expert(env)
+        if greedy is None:
+            actions = learner.act(obs, eps, rng)
+        else:
+            actions = learner.explore(greedy, eps, rng)
+        best = None if expert is None else expert(env)
+        label = None if best is None else np.array(best.to_actions(len(agents)))
+        decoding = [] if best is None or not learner.pipeline else _expert_steps(env, best)
         observations, rewards, terms, truncs, infos = env.step(
             {a: int(actions[i]) for i, a in enumerate(agents)})
         next_obs = _stack(observations, agents, like=obs)
         reward = np.array([rewards.get(a, 0.0) for a in agents], np.float32)
         terminated = any(terms.get(a, False) for a in agents)
-        replay.add(obs, actions, reward, next_obs, terminated, label)
+        if greedy is not None:
+            greedy = learner.greedy(next_obs, env.decision) if env.agents else None
+        replay.add(obs, actions, reward, next_obs, terminated, label, decoding, greedy)
         obs = next_obs
         steps += 1
         counters["step"] += 1
@@ -160,7 +179,9 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
             utilities.append(float(info["utility"]))
         if len(replay) >= cfg.learning_starts and counters["step"] % cfg.update_every == 0:
             t0 = time.perf_counter()
-            losses.append(learner.update(replay.sample(cfg.batch_size, rng)))
+            batch = replay.sample(cfg.batch_size, rng)
+            step_batch = replay.sample_steps(cfg.step_batch_size, rng) if learner.pipeline else None
+            losses.append(learner.update(batch, step_batch))
             update_s.append(time.perf_counter() - t0)
         if all(terms.get(a, False) or truncs.get(a, False) for a in agents):
             break
@@ -174,6 +195,17 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
         "actor_loss": _mean([x["actor_loss"] for x in losses]),
         "wall_s": time.perf_counter() - start,
     }
+
+
+def _expert_steps(env: Any, best: Assignment) -> list[tuple[np.ndarray, np.ndarray, int, int]]:
+    """The expert's decoding steps in the env's current decision, as the step buffer holds them."""
+    state = env.decision
+    ahead = lookahead(state)
+    out = []
+    for step, label in expert_steps(state, best):
+        features, mask = step_features(state, step, ahead)
+        out.append((features, mask, label, step.holder))
+    return out
 
 
 def _mean(values: list[float]) -> float:

@@ -10,6 +10,7 @@ run is.
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from contextlib import ExitStack
@@ -71,7 +72,7 @@ def make_policy(name: str, env: Any) -> tuple[Any, str]:
     if trained != (n_uavs, model, input_size):
         raise UserError(f"--policy {name}: trained for N={trained[0]}, {trained[1]}@{trained[2]};"
                         f" this mission flies N={n_uavs}, {model}@{input_size}")
-    return load_policy(name), name
+    return load_policy(name, env), name
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,7 @@ class DnnRun:
         policy, self.policy_name = make_policy(o.policy, stream.env)
         slot = PolicySlot(BUILTIN_VERSION, policy)
         agent = PolicyAgent(session, spec.run, 0, slot, key, *spec.shapes,
-                            build=policy_from_weights)
+                            build=functools.partial(policy_from_weights, env=stream.env))
         self._stack.callback(agent.close)
         if not o.processes:
             fleet = InProcessFleet(spec, range(m.swarm.vehicles), self.hub, key,

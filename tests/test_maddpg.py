@@ -96,7 +96,8 @@ def _batch_with_expert(expert: np.ndarray, n_agents: int = 2, obs_dim: int = 3) 
                  actions=np.zeros((b, n_agents), np.int64),
                  rewards=rng.normal(size=(b, n_agents)).astype(np.float32),
                  next_obs=np.zeros((b, n_agents, obs_dim), np.float32),
-                 dones=np.ones(b, np.float32), expert=expert)
+                 dones=np.ones(b, np.float32), expert=expert,
+                 next_actions=np.full((b, n_agents), -1, np.int64))
 
 
 @pytest.mark.parametrize("actor", ["mlp", "diffusion"])

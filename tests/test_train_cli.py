@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from policies.checkpoint import load_policy, read_policy_meta
-from policies.train import read_log
+from policies.train import EnvSpec, read_log
 from swarmctl.cli import main
 
 TINY = ["--set", "learning_starts=64", "--set", "batch_size=32", "--set", "update_every=8"]
@@ -46,12 +46,16 @@ def test_checkpoint_files_are_safetensors_not_pickles(tmp_path: Path) -> None:
         tensors = {k: v for k, v in header.items() if k != "__metadata__"}
         assert tensors and all({"dtype", "shape", "data_offsets"} <= set(v)
                                for v in tensors.values())
-    policy = load_policy(out)
-    assert read_policy_meta(out).config.expert == "oracle"  # the CLI's default
-    obs = {a: [0.0] * read_policy_meta(out).obs_dim for a in policy.agents}
-    actions = policy.act(obs)
+    config = read_policy_meta(out).config
+    assert (config.expert, config.decoder) == ("oracle", "pipeline")  # the CLI's defaults
+    env = EnvSpec().make()
+    observations, _ = env.reset(seed=0)
+    policy = load_policy(out, env)
+    actions = policy.act(observations)
     assert set(actions) == set(policy.agents)
     assert all(0 <= c < 26 for c in actions.values())
+    executed = env.evaluate(env.decode(actions)).executed
+    assert executed == env.decode(actions)  # masked moves: no stage breaks a constraint
 
 
 def test_maddpg_pp_trains_on_the_missions_planned_route(tmp_path: Path) -> None:
@@ -67,6 +71,8 @@ def test_bad_override_is_a_user_error(tmp_path: Path, capsys: pytest.CaptureFixt
     assert _train(tmp_path, "--set", "nonsense=1") == 2
     assert "FIELD=VALUE" in capsys.readouterr().err
     assert _train(tmp_path, "--set", "batch_size=lots") == 2
+    assert _train(tmp_path, "--expert", "none", "--decoder", "pipeline") == 2
+    assert "--decoder independent" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -32,7 +32,7 @@ def learned_factory(directory: Path) -> Any:
     from policies.checkpoint import load_policy
 
     policy = load_policy(directory)
-    return lambda env: policy
+    return policy.bound
 
 
 @click.command("eval")

@@ -50,15 +50,16 @@ def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bo
         for actor, steps in VARIANTS:
             out = Path(tmp) / f"{actor}-{steps}"
             config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1),  # type: ignore[arg-type]
-                                  expert=expert)
+                                  expert=expert,
+                                  decoder="independent" if expert == "none" else "pipeline")
             train(spec.make, config, episodes, seed, out, algo=actor)
             log = read_log(out / "episodes.csv")
-            policy = load_policy(out)
             torch.set_num_threads(1)
             env = spec.make()
+            policy = load_policy(out, env)
             observations, _ = env.reset(seed=seed)
             ms = decision_ms(policy, observations, 200)
-            scores = score_states({"policy": [lambda env, p=policy: p],
+            scores = score_states({"policy": [policy.bound],
                                    "oracle": [OraclePolicy]}, spec, states, seed)
             summary = summarise(scores, seed)["policy"]
             update = [r["update_ms"] for r in log if not np.isnan(r["update_ms"])]

@@ -80,6 +80,10 @@ def model_option(text: str) -> tuple[str, int]:
               show_default=True,
               help="none: the paper's pure RL; oracle: the oracle's actions as Eq. 29's good "
                    "actions (Section 8's expert data set), the critic's -Q kept.")
+@click.option("--decoder", type=click.Choice(["pipeline", "independent"]), default=None,
+              help="pipeline: the agents decide in pipeline order with the system model's "
+                   "stage terms and constraints (needs --expert oracle; its default); "
+                   "independent: each agent's arg-max alone (the default with --expert none).")
 @click.option("--threads", type=click.IntRange(1), default=1, show_default=True,
               help="torch threads per run (a seeded run repeats bit for bit at the same count).")
 @click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE",
@@ -90,7 +94,8 @@ def model_option(text: str) -> tuple[str, int]:
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint in --out.")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: int, model: str,
-              diffusion_steps: int, expert: str, threads: int, overrides: tuple[str, ...],
+              diffusion_steps: int, expert: str, decoder: str | None, threads: int,
+              overrides: tuple[str, ...],
               sweep: str | None, resume: bool, out: Path) -> None:
     """Train a task-assignment policy; CSV log, safetensors checkpoints, resumable."""
     from policies.maddpg import MADDPGConfig
@@ -100,8 +105,13 @@ def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: 
     n_uavs, route = (9, None) if mission is None else planned_route(mission)
     if n_uavs < 2:
         raise UserError(f"{mission}: task assignment needs a leader and a follower (N >= 2)")
+    if decoder is None:
+        decoder = "independent" if expert == "none" else "pipeline"
+    if decoder == "pipeline" and expert == "none":
+        raise UserError("--decoder pipeline learns from the oracle's decoding steps: "
+                        "use --expert oracle, or --decoder independent for pure RL")
     base = MADDPGConfig(actor=ALGOS[algo], diffusion_steps=diffusion_steps,  # type: ignore[arg-type]
-                        expert=expert)
+                        expert=expert, decoder=decoder)  # type: ignore[arg-type]
     config = parse_overrides(base, overrides)
     name = "maddpg-pp" if algo == "maddpg" and route is not None else algo
     env = EnvSpec(n_uavs=n_uavs, model=model_name, input_size=input_size, route=route)

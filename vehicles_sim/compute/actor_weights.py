@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import struct
 from pathlib import Path
+from typing import Any
 
 from safetensors.torch import load, load_file, save
 
@@ -44,18 +45,18 @@ def _metadata(data: bytes) -> dict[str, str]:
     return header.get("__metadata__") or {}
 
 
-def policy_from_weights(data: bytes) -> Policy:
-    """Rebuild the actor a checkpoint described and load its weights (verified bytes only)."""
-    from policies.actors import make_actor
-    from policies.checkpoint import PolicyMeta
+def policy_from_weights(data: bytes, env: Any = None) -> Policy:
+    """Rebuild the actor a checkpoint described and load its weights (verified bytes only).
+
+    `env` is the decider's environment (the pipeline decoder reads `env.decision`); a vehicle
+    that only holds the policy passes none."""
+    from policies.checkpoint import PolicyMeta, build_actor
     from policies.maddpg import ActorPolicy
 
     text = _metadata(data).get(POLICY_JSON)
     if text is None:
         raise ValueError(f"the weights carry no {POLICY_JSON} metadata")
     meta = PolicyMeta.from_json(text)
-    cfg = meta.config
-    actor = make_actor(cfg.actor, meta.obs_dim + len(meta.agents), meta.n_actions,
-                       hidden=cfg.hidden, steps=cfg.diffusion_steps)
+    actor = build_actor(meta)
     actor.load_state_dict(load(data))
-    return ActorPolicy(actor, meta.agents)
+    return ActorPolicy(actor, meta.agents, meta.config.decoder, env)

@@ -1,0 +1,188 @@
+"""Pipeline-order decoding: the split decision made one stage at a time, as the data moves.
+
+The independent decoder lets every agent name its cut from its observation alone, and a joint
+action is right only if all N guesses agree (measured: 89 % of the agents right, 40 % of the
+joint actions). Here the agents decide in the order the data reaches them, the way the
+oracle's dynamic programme builds a pipeline: the UAV holding the tensor at cut `start`
+(first the leader, with the raw data) picks where its stage ends, b, and who runs next, v
+(v = the leader: the result goes home). Its action in the environment's sense is still its
+own cut, b; v is what it hands on. Every agent scores its own row of the (v, b) grid, "take
+over from the holder at cut b", from its observation plus what the holder tells it: the
+cut, who has run already, and the system model's value and constraints (C3-C7) of each
+stage it could be handed. Moves that break a constraint are masked out, so a decoded
+pipeline never stops on a constraint the agents could have seen. A one-stage look-ahead per
+(v, b) tells each row whether v could finish the task alone from cut b and how far it could
+get: without it, a pipeline that runs out of followers before L was the costliest mistake
+(an incomplete task costs about 0.4 of U; measured offline with the same data and budget:
+74 % of the oracle's utility without it, 93 % with it).
+
+Grid entries are indexed v * (L + 1) + b. From the leader at cut 0, (v = leader, b = 0)
+means "assign nothing"; (v = follower, b = 0) is the leader forwarding the raw data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from policies.env.assignment import LEADER, Assignment
+from policies.env.decision import DecisionState, stage_path, stage_terms, terminal_constant
+
+VALUE_SCALE = 0.1
+"""Stage values are O(0.1) of U; divided by this they are O(1) inputs."""
+
+
+def context_dim(n_uavs: int, n_actions: int) -> int:
+    """Length of the per-agent step features `step_features` adds to the observation."""
+    return 4 + 2 * n_uavs + 6 * n_actions
+
+
+def lookahead(state: DecisionState) -> np.ndarray:
+    """(N, 3 (L+1)): for every UAV v and cut b, whether v alone can run (b, L] and send the
+    result home under C3-C7, that stage's value, and the furthest cut c for which v can run
+    (b, c] and return (a fraction of L). The same in every step of a decision."""
+    n, n_blocks = state.n_uavs, state.n_blocks
+    n_cuts = n_blocks + 1
+    b = np.arange(n_cuts)[None, :, None]
+    c = np.arange(n_cuts)[None, None, :]
+    terms = stage_terms(state, np.arange(n)[:, None, None], b, c, np.array(LEADER))
+    feasible = np.broadcast_to(terms.feasible, (n, n_cuts, n_cuts)) & (c > b)
+    finish = feasible[:, :, n_blocks]
+    finish_value = np.where(finish, terms.value[1][:, :, n_blocks], 0.0) / VALUE_SCALE
+    furthest = np.where(feasible.any(axis=2),
+                        n_blocks - np.argmax(feasible[:, :, ::-1], axis=2), 0) / n_blocks
+    return np.concatenate([finish, finish_value, furthest], axis=1).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Step:
+    """Where the pipeline stands when the holder decides: it holds the tensor at cut `start`,
+    the followers in `used` have run, and `prefix` is the value (both channels of
+    `StageTerms.value`) of the stages so far."""
+
+    holder: int
+    start: int
+    used: tuple[int, ...]
+    prefix: tuple[float, float]
+
+    @classmethod
+    def first(cls) -> Step:
+        return cls(LEADER, 0, (), (0.0, 0.0))
+
+
+def step_features(state: DecisionState, step: Step, ahead: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(features (N, context_dim) float32, mask (N, L+1) bool): agent v's row describes the
+    move "the holder ends its stage at b and hands to v" for every b. `ahead` is the
+    decision's `lookahead` (computed here if not given)."""
+    features, mask, _ = _moves(state, step, lookahead(state) if ahead is None else ahead,
+                               _terminal_constants(state))
+    return features, mask
+
+
+def _moves(state: DecisionState, step: Step, ahead: np.ndarray, const: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`step_features` plus every move's stage value, (2, L+1, N) in both channels of
+    `StageTerms.value` (what `advance` adds to the prefix)."""
+    n, n_blocks = state.n_uavs, state.n_blocks
+    n_cuts = n_blocks + 1
+    cuts = np.arange(n_cuts)
+    terms = stage_terms(state, np.array(step.holder), np.array(step.start), cuts[:, None],
+                        np.arange(n)[None, :])
+    channel = (cuts == n_blocks).astype(int)
+    both = np.broadcast_to(terms.value, (2, n_cuts, n))
+    value = both[channel, cuts]  # (b, v)
+    feasible = np.broadcast_to(terms.feasible, (n_cuts, n)).copy()
+    at_start = step.holder == LEADER and step.start == 0
+    allowed = np.zeros((n_cuts, n), bool)
+    allowed[step.start if at_start else step.start + 1:] = True
+    allowed[:, list(step.used)] = False
+    if step.holder != LEADER:
+        allowed[:, step.holder] = False
+    mask = allowed & feasible
+    value = np.where(mask, value, 0.0)
+    prefix = np.asarray(step.prefix)
+    end_total = prefix[channel] + value[:, LEADER] + const
+    if at_start:  # the "assign nothing" move
+        mask[0, LEADER], value[0, LEADER], end_total[0] = True, 0.0, const[0]
+    used = np.zeros(n)
+    used[list(step.used)] = 1.0
+    shared = np.concatenate([
+        [step.start / n_blocks, len(step.used) / n, prefix[0] / VALUE_SCALE,
+         prefix[1] / VALUE_SCALE],
+        np.eye(n)[step.holder], used,
+    ])
+    rows = np.zeros((n, context_dim(n, n_cuts)))
+    rows[:, : len(shared)] = shared
+    rows[:, len(shared): len(shared) + n_cuts] = value.T / VALUE_SCALE
+    rows[:, len(shared) + n_cuts: len(shared) + 2 * n_cuts] = mask.T
+    rows[LEADER, len(shared) + 2 * n_cuts: len(shared) + 3 * n_cuts] = np.where(
+        mask[:, LEADER], end_total, 0.0) / VALUE_SCALE
+    rows[:, len(shared) + 3 * n_cuts:] = ahead
+    return rows.astype(np.float32), mask.T.copy(), both
+
+
+def _terminal_constants(state: DecisionState) -> np.ndarray:
+    """`terminal_constant` at every cut: affine in the cut below L (gamma l_completed)."""
+    n_blocks = state.n_blocks
+    c0 = terminal_constant(state, 0)
+    slope = terminal_constant(state, 1) - c0 if n_blocks > 1 else 0.0
+    const = c0 + slope * np.arange(n_blocks + 1)
+    const[n_blocks] = terminal_constant(state, n_blocks)
+    return const
+
+
+def advance(state: DecisionState, step: Step, end: int, nxt: int) -> Step:
+    """The step after the holder ran (start, end] and handed to `nxt`."""
+    value = stage_terms(state, np.array(step.holder), np.array(step.start), np.array(end),
+                        np.array(nxt)).value
+    prefix = (step.prefix[0] + float(value[0]), step.prefix[1] + float(value[1]))
+    return Step(nxt, end, (*step.used, nxt), prefix)
+
+
+def expert_steps(state: DecisionState, assignment: Assignment) -> Iterator[tuple[Step, int]]:
+    """The steps that build `assignment`, each with its grid label (teacher forcing)."""
+    n_cuts = state.n_blocks + 1
+    step = Step.first()
+    path = stage_path(assignment) if assignment.uavs else []
+    if not path:
+        yield step, LEADER * n_cuts + 0
+        return
+    for u, a, b, v in path:
+        assert (u, a) == (step.holder, step.start), "stage_path runs in pipeline order"
+        yield step, v * n_cuts + b
+        if v != LEADER:
+            step = advance(state, step, b, v)
+
+
+Scorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(features (N, C), mask (N, L+1)) -> scores (N, L+1) of every agent's row."""
+
+
+def decode(state: DecisionState, score: Scorer) -> Assignment:
+    """Build the pipeline step by step, each move the best-scoring unmasked grid entry.
+
+    A holder with no feasible move at all ends the pipeline before its own stage; `execute`
+    then returns the previous stage's result home, as it does for any broken stage."""
+    n_cuts = state.n_blocks + 1
+    ahead, const = lookahead(state), _terminal_constants(state)
+    step = Step.first()
+    uavs: list[int] = []
+    ends: list[int] = []
+    for _ in range(state.n_uavs + 1):
+        features, mask, value = _moves(state, step, ahead, const)
+        if not mask.any():
+            break
+        scores = np.where(mask, score(features, mask), -np.inf)
+        nxt, end = divmod(int(np.argmax(scores)), n_cuts)
+        if end > step.start:
+            uavs.append(step.holder)
+            ends.append(end)
+        if nxt == LEADER:
+            break
+        prefix = (step.prefix[0] + float(value[0, end, nxt]),
+                  step.prefix[1] + float(value[1, end, nxt]))
+        step = Step(nxt, end, (*step.used, nxt), prefix)
+    return Assignment(tuple(uavs), tuple(ends))

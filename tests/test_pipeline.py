@@ -1,0 +1,119 @@
+"""Pipeline-order decoding: the oracle's own steps rebuild its assignment, the masks hold every
+constraint, and a policy that decodes this way refuses to decide without the state."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from policies.env import EnvConfig, SwarmEnv
+from policies.env.assignment import LEADER, Assignment
+from policies.env.decision import StageTable, execute, stage_path, stage_terms
+from policies.maddpg import ActorPolicy, MADDPGConfig, actor_input_dim, decide
+from policies.oracle import solve
+from policies.pipeline import Step, context_dim, decode, expert_steps, step_features
+from policies.system_model import SystemConfig
+
+
+def states(n_uavs: int, count: int, seed: int = 0):
+    env = SwarmEnv(EnvConfig(system=SystemConfig(n_uavs=n_uavs), models=(("alexnet", 224),)))
+    for k in range(count):
+        env.reset(seed=seed * 1000 + k)
+        yield env.decision
+
+
+def follow(labels: list[int]):
+    """A scorer that puts all its weight on the given grid entries, one per call."""
+    moves = iter(labels)
+
+    def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        out = np.zeros(mask.size)
+        out[next(moves)] = 1.0
+        return out.reshape(mask.shape)
+
+    return score
+
+
+def test_the_oracles_steps_are_allowed_moves_and_rebuild_its_assignment() -> None:
+    seen_stages = set()
+    for state in states(5, 25):
+        best = solve(StageTable.build(state)).assignment
+        labels = []
+        for step, label in expert_steps(state, best):
+            _, mask = step_features(state, step)
+            assert mask.reshape(-1)[label], (step, label)
+            labels.append(label)
+        assert decode(state, follow(labels)) == best
+        seen_stages.add(len(best.uavs))
+    assert len(seen_stages) >= 2, "the states should hold pipelines of several lengths"
+
+
+def test_an_empty_assignment_is_one_move_from_the_leader() -> None:
+    state = next(states(3, 1))
+    [(step, label)] = list(expert_steps(state, Assignment()))
+    assert step == Step.first() and label == LEADER * (state.n_blocks + 1)
+    assert decode(state, follow([label])) == Assignment()
+
+
+def test_every_stage_a_decoded_pipeline_hands_on_keeps_the_constraints() -> None:
+    """Whatever the scores, masked moves are feasible: only the last stage's return home can
+    fail (a holder left with no feasible move), and then `execute` cuts there."""
+    rng = np.random.default_rng(0)
+    whole = 0
+    for state in states(5, 30, seed=1):
+        asg = decode(state, lambda f, m: rng.normal(size=m.shape))
+        path = stage_path(asg) if asg.uavs else []
+        for u, a, b, v in path[:-1]:
+            assert stage_terms(state, np.array(u), np.array(a), np.array(b), np.array(v)).feasible
+        whole += execute(state, asg).executed == asg
+    assert whole >= 25
+
+
+def test_features_mask_used_followers_and_earlier_cuts() -> None:
+    state = next(states(5, 1))
+    step = Step(holder=2, start=3, used=(2, 4), prefix=(0.0, 0.0))
+    features, mask = step_features(state, step)
+    assert features.shape == (5, context_dim(5, state.n_blocks + 1))
+    assert not mask[[2, 4]].any()  # the holder and a follower that has run
+    assert not mask[:, : step.start + 1].any()  # a stage ends after its start
+
+
+def test_a_pipeline_policy_needs_the_decision_state() -> None:
+    config = MADDPGConfig(actor="mlp", hidden=8, decoder="pipeline", expert="oracle")
+    env = SwarmEnv(EnvConfig(system=SystemConfig(n_uavs=3), models=(("alexnet", 224),)))
+    observations, _ = env.reset(seed=0)
+    n_actions = env.n_actions
+    actor = torch.nn.Linear(actor_input_dim(config, 3, env.obs_dim, n_actions), n_actions)
+    policy = ActorPolicy(actor, env.possible_agents, "pipeline")
+    with pytest.raises(ValueError, match="decision state"):
+        policy.act(observations)
+    actions = policy.bound(env).act(observations)
+    obs = np.stack([observations[a] for a in env.possible_agents])
+    assert [actions[a] for a in env.possible_agents] == list(
+        decide(actor, "pipeline", obs, env.decision))
+
+
+def test_a_pipeline_checkpoint_decides_the_same_from_disk_and_from_the_bus(tmp_path) -> None:
+    """The bytes a push carries rebuild the pipeline actor, and bound to the leader's env
+    it decides exactly as the checkpoint loaded from disk; unbound it refuses."""
+    from policies.actors import make_actor
+    from policies.checkpoint import PolicyMeta, load_policy, save_policy
+    from vehicles_sim.compute.actor_weights import checkpoint_weights, policy_from_weights
+
+    env = SwarmEnv(EnvConfig(system=SystemConfig(n_uavs=4), models=(("alexnet", 224),)))
+    config = MADDPGConfig(actor="mlp", hidden=16, decoder="pipeline", expert="oracle")
+    torch.manual_seed(0)
+    actor = make_actor("mlp", actor_input_dim(config, 4, env.obs_dim, env.n_actions),
+                       env.n_actions, hidden=16)
+    save_policy(tmp_path, actor, PolicyMeta("maddpg", config, env.possible_agents, env.obs_dim,
+                                            env.n_actions, made_by="tests"))
+    data, kind, obs_shape, act_shape = checkpoint_weights(tmp_path)
+    assert (kind, obs_shape, act_shape) == ("mlp", (env.obs_dim,), (env.n_actions,))
+    from_bus = policy_from_weights(data, env)
+    from_disk = load_policy(tmp_path, env)
+    for seed in range(5):
+        observations, _ = env.reset(seed=seed)
+        assert from_bus.act(observations) == from_disk.act(observations)
+    with pytest.raises(ValueError, match="decision state"):
+        policy_from_weights(data).act(observations)
