@@ -214,10 +214,13 @@ def test_callback_exceptions_are_logged_not_swallowed(
 
 def test_router_from_the_cli_carries_pub_sub_and_liveliness_between_two_clients() -> None:
     endpoint = free_tcp_endpoint()
+    # Started with SIGINT ignored, as a non-interactive shell starts a background job: Ctrl-C
+    # must still stop it (Python installs no KeyboardInterrupt for an inherited SIG_IGN).
     router = subprocess.Popen(
         [sys.executable, "-m", "swarmctl", "router", "--listen", endpoint],
         stdout=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )
     try:
         assert router.stdout is not None

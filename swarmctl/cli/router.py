@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import sys
 import threading
 
 import click
@@ -31,35 +29,19 @@ def router(listen: str) -> None:
     except zenoh.ZError as exc:
         raise UserError(f"cannot start a zenoh router on {listen}: {exc}") from None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # Both handled explicitly: a process started in the background by a non-interactive
+    # shell inherits SIGINT ignored, and Python then installs no KeyboardInterrupt for it.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     console = Console()
     console.print(f"zenoh router {session.zid()} listening on {listen} (Ctrl-C stops it)",
                   highlight=False)
     try:
         while not stop.wait(0.5):
             pass
-    except KeyboardInterrupt:
-        pass
     finally:
-        closed = _close_within(session, CLOSE_TIMEOUT_S)
-    console.print("router stopped" if closed else
-                  f"router stopped (its zenoh session had not closed after {CLOSE_TIMEOUT_S:g} s)")
-    if not closed:
-        sys.stdout.flush()
-        os._exit(0)  # the session's threads would keep the process alive; the OS frees its sockets
-
-
-CLOSE_TIMEOUT_S = 5.0
-"""How long Ctrl-C waits for the zenoh session to close before the process exits anyway
-(seen once in a CI run: a router still not gone 10 s after SIGINT)."""
-
-
-def _close_within(session: object, timeout_s: float) -> bool:
-    """Close `session` on a helper thread; False if it had not finished within `timeout_s`."""
-    closer = threading.Thread(target=session.close, daemon=True)  # type: ignore[attr-defined]
-    closer.start()
-    closer.join(timeout_s)
-    return not closer.is_alive()
+        session.close()
+    console.print("router stopped")
 
 
 def register(app: click.Group, bench: click.Group) -> None:
