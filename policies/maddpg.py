@@ -140,7 +140,10 @@ class MADDPG:
         self.actor = make_actor(config.actor, actor_input_dim(config, n_agents, obs_dim, n_actions),
                                 n_actions, hidden=config.hidden, steps=config.diffusion_steps)
         self.critic = CentralCritic(n_agents, obs_dim, n_actions, config.hidden)
-        self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
+        # The pipeline decoder's critic target is the greedy action recorded at the next
+        # state, so it has no target actor to keep.
+        self.target_actor = (None if self.pipeline
+                             else copy.deepcopy(self.actor).requires_grad_(False))
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
@@ -181,7 +184,7 @@ class MADDPG:
         not_done = 1.0 - torch.as_tensor(batch.dones)
 
         with torch.no_grad():
-            if self.pipeline:  # decoding needs the next state's stage terms: stored greedy
+            if self.target_actor is None:  # decoding needs the next state's stage terms
                 next_taken = torch.as_tensor(batch.next_actions).clamp(min=0)
             else:
                 next_taken = self.target_actor(with_agent_ids(next_obs).flatten(0, 1)).argmax(-1)
@@ -204,7 +207,8 @@ class MADDPG:
             actor_loss, denoise_loss = self._independent_actor_step(obs, actions, agent, reward,
                                                                    q_all, batch)
         soft_update(self.target_critic, self.critic, cfg.tau)
-        soft_update(self.target_actor, self.actor, cfg.tau)
+        if self.target_actor is not None:
+            soft_update(self.target_actor, self.actor, cfg.tau)
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
                 "denoise_loss": denoise_loss.item()}
 
@@ -293,8 +297,10 @@ class MADDPG:
         return self.actor.diffusion  # type: ignore[union-attr]
 
     def modules(self) -> dict[str, nn.Module]:
-        return {"actor": self.actor, "critic": self.critic, "target_actor": self.target_actor,
-                "target_critic": self.target_critic}
+        out = {"actor": self.actor, "critic": self.critic, "target_critic": self.target_critic}
+        if self.target_actor is not None:
+            out["target_actor"] = self.target_actor
+        return out
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"actor_opt": self.actor_opt, "critic_opt": self.critic_opt}
@@ -327,10 +333,8 @@ def decide(actor: nn.Module, decoder: Decoder, obs: np.ndarray,
     if state is None:
         raise ValueError("the pipeline decoder needs the decision state (the stage terms)")
 
-    rows = with_agent_ids(obs_t)
-
     def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        return actor(torch.cat([rows, torch.from_numpy(features)], dim=-1)).numpy()
+        return actor(pipeline_inputs(obs_t, torch.from_numpy(features))).numpy()
 
     return np.array(decode(state, score).to_actions(len(obs)))
 

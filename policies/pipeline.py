@@ -134,10 +134,9 @@ def _terminal_constants(state: DecisionState) -> np.ndarray:
     return const
 
 
-def advance(state: DecisionState, step: Step, end: int, nxt: int) -> Step:
-    """The step after the holder ran (start, end] and handed to `nxt`."""
-    value = stage_terms(state, np.array(step.holder), np.array(step.start), np.array(end),
-                        np.array(nxt)).value
+def advance(step: Step, end: int, nxt: int, value: np.ndarray) -> Step:
+    """The step after the holder ran (start, end] and handed to `nxt`; `value` is that
+    stage's value in both channels, (2,)."""
     prefix = (step.prefix[0] + float(value[0]), step.prefix[1] + float(value[1]))
     return Step(nxt, end, (*step.used, nxt), prefix)
 
@@ -154,7 +153,8 @@ def expert_steps(state: DecisionState, assignment: Assignment) -> Iterator[tuple
         assert (u, a) == (step.holder, step.start), "stage_path runs in pipeline order"
         yield step, v * n_cuts + b
         if v != LEADER:
-            step = advance(state, step, b, v)
+            value = stage_terms(state, np.array(u), np.array(a), np.array(b), np.array(v)).value
+            step = advance(step, b, v, value)
 
 
 Scorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -182,7 +182,5 @@ def decode(state: DecisionState, score: Scorer) -> Assignment:
             ends.append(end)
         if nxt == LEADER:
             break
-        prefix = (step.prefix[0] + float(value[0, end, nxt]),
-                  step.prefix[1] + float(value[1, end, nxt]))
-        step = Step(nxt, end, (*step.used, nxt), prefix)
+        step = advance(step, end, nxt, value[:, end, nxt])
     return Assignment(tuple(uavs), tuple(ends))

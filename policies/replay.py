@@ -80,8 +80,10 @@ class StepBuffer:
 
 
 class ReplayBuffer:
-    FIELDS = ("obs", "actions", "rewards", "next_obs", "dones", "expert", "next_actions",
-              "written")
+    BATCH_FIELDS = ("obs", "actions", "rewards", "next_obs", "dones", "expert", "next_actions")
+    """`Batch`'s fields, in order."""
+    FIELDS = (*BATCH_FIELDS, "written")
+    """Everything a checkpoint stores per slot."""
 
     def __init__(self, capacity: int, n_agents: int, obs_dim: int,
                  steps: StepBuffer | None = None):
@@ -124,7 +126,7 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         idx = rng.integers(0, self.size, size=batch_size)
-        return Batch(*(getattr(self, f)[idx] for f in self.FIELDS[:-1]))
+        return Batch(*(getattr(self, f)[idx] for f in self.BATCH_FIELDS))
 
     def sample_steps(self, batch_size: int, rng: np.random.Generator) -> StepBatch | None:
         """Expert steps whose transition is still in the buffer (None if there are none)."""
