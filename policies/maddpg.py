@@ -99,6 +99,11 @@ class MADDPGConfig:
     steps (cross-entropy through the actor, plus Eq. 29 for the diffusion actor)."""
 
 
+def default_decoder(expert: str) -> Decoder:
+    """The decoder a run uses unless told otherwise: the pipeline needs an expert's steps."""
+    return "independent" if expert == "none" else "pipeline"
+
+
 def epsilon(config: MADDPGConfig, step: int) -> float:
     """Exploration probability after `step` environment steps (Section 7.1)."""
     return max(config.eps_min, config.eps0 * math.exp(-config.eps_decay * step))

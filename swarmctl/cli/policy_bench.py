@@ -41,7 +41,7 @@ def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bo
     from policies.baselines import OraclePolicy
     from policies.checkpoint import load_policy
     from policies.evaluate import score_states, summarise
-    from policies.maddpg import MADDPGConfig
+    from policies.maddpg import MADDPGConfig, default_decoder
     from policies.train import EnvSpec, read_log, train
 
     spec = EnvSpec()
@@ -51,7 +51,7 @@ def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bo
             out = Path(tmp) / f"{actor}-{steps}"
             config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1),  # type: ignore[arg-type]
                                   expert=expert,
-                                  decoder="independent" if expert == "none" else "pipeline")
+                                  decoder=default_decoder(expert))
             train(spec.make, config, episodes, seed, out, algo=actor)
             log = read_log(out / "episodes.csv")
             torch.set_num_threads(1)

@@ -98,7 +98,7 @@ def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: 
               overrides: tuple[str, ...],
               sweep: str | None, resume: bool, out: Path) -> None:
     """Train a task-assignment policy; CSV log, safetensors checkpoints, resumable."""
-    from policies.maddpg import MADDPGConfig
+    from policies.maddpg import MADDPGConfig, default_decoder
     from policies.train import EnvSpec, TrainJob
 
     model_name, input_size = model_option(model)
@@ -106,7 +106,7 @@ def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: 
     if n_uavs < 2:
         raise UserError(f"{mission}: task assignment needs a leader and a follower (N >= 2)")
     if decoder is None:
-        decoder = "independent" if expert == "none" else "pipeline"
+        decoder = default_decoder(expert)
     if decoder == "pipeline" and expert == "none":
         raise UserError("--decoder pipeline learns from the oracle's decoding steps: "
                         "use --expert oracle, or --decoder independent for pure RL")
