@@ -252,7 +252,7 @@ class Controller:
             self._resolve(sysid, "lost", f"no MAVLink for {since:.1f} s, last at item "
                           f"{state.current_seq}")
         elif state.landed_s is not None and (
-                state.settled_after_landing
+                state.battery_read_after_landing
                 or now - (state.landed_wall or now) > self.config.silence_timeout_s / 2):
             if state.items_reached == len(state.flown_seqs):
                 self._resolve(sysid, "completed")

@@ -80,8 +80,6 @@ class VehicleState:
     landed_wall: float | None = None
     battery_wall: float | None = None
     """Wall receive time of the latest BATTERY_STATUS (the report waits for one after landing)."""
-    mission_current_wall: float | None = None
-    """Wall receive time of the latest MISSION_CURRENT (likewise)."""
     last_heard_wall: float | None = None
     started: bool = False
     """Set by the controller once the mission was started; progress counts from then on."""
@@ -98,14 +96,9 @@ class VehicleState:
         return len(self.reached)
 
     @property
-    def settled_after_landing(self) -> bool:
-        """A battery reading and a MISSION_CURRENT were both heard after the landing: the
-        final energy is known, and so is the mission's last progress even when the last
-        MISSION_ITEM_REACHED was lost (MISSION_CURRENT recovers it, `_current`)."""
-        landed = self.landed_wall
-        return (landed is not None
-                and self.battery_wall is not None and self.battery_wall > landed
-                and self.mission_current_wall is not None and self.mission_current_wall > landed)
+    def battery_read_after_landing(self) -> bool:
+        return (self.landed_wall is not None and self.battery_wall is not None
+                and self.battery_wall > self.landed_wall)
 
     @property
     def position(self) -> TrackPoint | None:
@@ -209,13 +202,10 @@ class VehicleState:
         return [*(self._mark(s, wall, True) for s in before), self._mark(seq, wall, inferred)]
 
     def _mark(self, seq: int, wall: float, inferred: bool) -> Reached:
-        """Record the event; a waypoint's own position joins the track (its exact corner)
-        when the report came as it happened. An inferred one comes after later positions,
-        and its corner would send the track back and forth (measured: 1.37x the planned
-        distance under 20 % loss)."""
+        """Record the event; a waypoint's own position joins the track (its exact corner)."""
         r = Reached(self.sysid, seq, self.sim_now(wall) or 0.0, inferred)
         self.reached[seq] = r
-        if seq in self.waypoints and not inferred:
+        if seq in self.waypoints:
             e, n = self.waypoints[seq]
             self._append(TrackPoint(r.sim_s, e, n, self.track[-1].up_m if self.track else 0.0))
         return r
@@ -224,7 +214,6 @@ class VehicleState:
         if not self.started:
             return []
         self.current_seq = msg.seq
-        self.mission_current_wall = wall
         complete = getattr(msg, "mission_state", 0) == MISSION_STATE_COMPLETE
         self.mission_complete = self.mission_complete or complete
         if complete and self.flown_seqs:

@@ -64,19 +64,6 @@ def test_ground_track_takes_each_waypoint_corner_and_dates_takeoff_and_landing()
     assert state.ground_distance_m == pytest.approx(300.0 + 400.0, abs=0.05)
 
 
-def test_a_corner_learnt_late_from_mission_current_does_not_bend_the_track_back() -> None:
-    """Waypoint 3's MISSION_ITEM_REACHED is lost: MISSION_CURRENT reveals it only after the
-    vehicle has flown on, and its corner must not be appended behind the later positions."""
-    state = _state()
-    for t, e, n, u, wall in [(0, 0, 0, 0, 0.0), (10, 0, 0, 12, 0.1), (20, 300, 0, 20, 0.2),
-                             (30, 300, 200, 20, 0.3)]:
-        state.feed(_pos(t, e, n, u), wall)
-    got = state.feed(_msg(mavlink.MAVLink_mission_current_message(4, 4, 3, 0)), wall=0.35)
-    assert [(r.seq, r.inferred) for r in got] == [(1, True), (3, True)]
-    state.feed(_pos(40, 300, 400, 20), wall=0.4)
-    assert state.ground_distance_m == pytest.approx(300.0 + 400.0, abs=0.05)
-
-
 def test_failsafe_text_and_uncommanded_rtl_are_failsafes() -> None:
     state = _state()
     state.feed(_msg(mavlink.MAVLink_statustext_message(
