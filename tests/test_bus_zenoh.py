@@ -26,7 +26,12 @@ from vehicles_sim.bus.config import (
     to_zenoh,
 )
 from vehicles_sim.bus.liveliness import VehicleWatcher, declare_alive
-from vehicles_sim.bus.session import declare_publisher, declare_subscriber, open_session
+from vehicles_sim.bus.session import (
+    declare_publisher,
+    declare_subscriber,
+    open_session,
+    wait_matched,
+)
 from vehicles_sim.bus.shm import ShmTensorEncoder
 
 RUN = "bus-test"
@@ -176,6 +181,19 @@ def test_sigkilled_vehicle_is_noticed_within_one_second(leader: Peer) -> None:
         for p in procs:
             _kill(p)
         watcher.close()
+
+
+def test_wait_matched_holds_a_put_until_another_process_subscribes(leader: Peer) -> None:
+    pub = declare_publisher(leader.session, keys.tensor(RUN, 7), keys.Kind.TENSOR)
+    t0 = time.monotonic()
+    assert not wait_matched(pub, 0.2)
+    assert time.monotonic() - t0 >= 0.2
+    procs = _spawn_vehicles([7], leader.endpoint)
+    try:
+        assert wait_matched(pub, 10.0)
+    finally:
+        _kill(procs[0])
+        pub.undeclare()
 
 
 def test_watcher_started_late_sees_vehicles_already_alive(leader: Peer) -> None:

@@ -50,7 +50,8 @@ def test_killed_follower_is_noticed_and_its_tasks_rerun_elsewhere(tmp_path: Path
         left = [e for e in summary["vehicle_events"] if e["event"] == "left"]
         assert [e["vehicle"] for e in left] == [victim]
         assert left[0]["at"] - killed["at"] < 1.0
-        assert summary["lost"] == 0 and summary["completed"] == summary["tasks"] == 6
+        assert summary["lost"] == 0 and summary["completed"] == summary["tasks"] == 6, \
+            summary["lost_tasks"]
         assert summary["reassigned"] >= 1
         rerun = [r for r in summary["per_task"] if r["reassigned"]]
         assert all(victim not in r["ran"]["uavs"] for r in rerun)
@@ -60,4 +61,5 @@ def test_killed_follower_is_noticed_and_its_tasks_rerun_elsewhere(tmp_path: Path
         asyncio.run(stage.on_target(reached(mission, "T3")))
         summary = stage.summary()
     assert [e["event"] for e in summary["vehicle_events"]] == ["left", "rejoined"]
-    assert summary["completed"] == summary["tasks"] == 12 and summary["lost"] == 0
+    assert summary["completed"] == summary["tasks"] == 12 and summary["lost"] == 0, \
+        summary["lost_tasks"]

@@ -47,9 +47,10 @@ class Qos:
 
 QOS: dict[Kind, Qos] = {
     Kind.ASSIGN: Qos(
-        "RELIABLE", "INTERACTIVE_HIGH", "DROP", True,
-        "small control message that must overtake tensors in flight; a stopped follower must "
-        "not stall the leader (BLOCK waits 5 s), a lost one is re-planned on liveliness loss",
+        "RELIABLE", "INTERACTIVE_HIGH", "BLOCK", True,
+        "small control message that must overtake tensors in flight; never dropped: a follower "
+        "that is alive but never gets its assignment holds the task until it times out, and "
+        "DROP did drop bursts of express assignments to one follower on a loaded CPU",
     ),
     Kind.TENSOR: Qos(
         "RELIABLE", "DATA", "BLOCK", False,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -38,6 +39,22 @@ def qos_options(kind: Kind) -> dict[str, Any]:
 
 def declare_publisher(session: zenoh.Session, key: str, kind: Kind) -> zenoh.Publisher:
     return session.declare_publisher(key, **qos_options(kind))
+
+
+def wait_matched(publisher: zenoh.Publisher, timeout_s: float, poll_s: float = 0.005) -> bool:
+    """Wait until `publisher` has a matching subscriber; False if none came in `timeout_s`.
+
+    A put with no route is dropped, and zenoh keeps no queue for it. A peer that has just
+    (re)joined may be handed work before the subscriptions of the peers it must answer have
+    reached it: the leader sees the new peer's subscribers first, since each side declares
+    its own over the link independently.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not publisher.matching_status.matching:
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(poll_s)
+    return True
 
 
 class LoggedCallback:

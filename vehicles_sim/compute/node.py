@@ -30,10 +30,15 @@ from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg, decode_assignment, encode_assignment
 from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
 from vehicles_sim.bus.keys import Kind
-from vehicles_sim.bus.session import declare_publisher, declare_subscriber
+from vehicles_sim.bus.session import declare_publisher, declare_subscriber, wait_matched
 from vehicles_sim.bus.shm import ShmTensorEncoder
 
 log = logging.getLogger(__name__)
+
+ROUTE_WAIT_S = 1.0
+"""How long a stage's output waits for its next hop's subscription to reach this node (a
+freshly restarted vehicle), before it is sent anyway. A next hop that is dead instead is the
+leader's to handle: it re-plans the task within a second of the token going."""
 
 Received = tuple[TensorFrame, float, float]
 """A decoded frame with the instants it arrived and was decoded (`time.time()`)."""
@@ -118,6 +123,9 @@ class ComputeNode:
         kind = Kind.TENSOR if nxt is not None else Kind.RESULT
         if key not in self._publishers:
             self._publishers[key] = declare_publisher(self._session, key, kind)
+        if not wait_matched(self._publishers[key], ROUTE_WAIT_S):
+            log.warning("vehicle %d: no subscriber on %s after %g s; task %s's frame may be "
+                        "dropped", self.vehicle, key, ROUTE_WAIT_S, msg.task)
         self._publishers[key].put(self._encoder.encode(
             TensorFrame(msg.task, stage + 1, str(stop), out, (*frame.trace, trace))))
 
