@@ -251,11 +251,16 @@ class Controller:
             since = now - (heard if heard is not None else self._t0)
             self._resolve(sysid, "lost", f"no MAVLink for {since:.1f} s, last at item "
                           f"{state.current_seq}")
-        elif state.landed_s is not None and (
-                state.battery_read_after_landing
-                or now - (state.landed_wall or now) > self.config.silence_timeout_s / 2):
+        elif state.landed_s is not None:
+            waited = now - (state.landed_wall or now)
+            if not (state.battery_read_after_landing
+                    or waited > self.config.silence_timeout_s / 2):
+                return
             if state.items_reached == len(state.flown_seqs):
                 self._resolve(sysid, "completed")
+            elif (not state.progress_read_after_landing
+                  and waited <= self.config.silence_timeout_s):
+                return  # a lost last MISSION_ITEM_REACHED shows in the next MISSION_CURRENT
             elif state.failsafe is not None:
                 self._resolve(sysid, "failsafe", state.failsafe)
             else:

@@ -5,6 +5,9 @@ the ground track in the mission's east/north frame, battery, mission progress wi
 simulated time of every item reached, and failsafes. The report is computed from this alone,
 so it holds for vehicles we did not start (`--attach`) and agrees with the tlog.
 
+The horizontal distance flown is the `Odometer`'s: position samples joined along the
+uploaded plan's legs, so it stays right when corner messages are lost.
+
 Take-off and landing are dated by the position samples: take-off at the last sample on the
 ground before the first in the air, landing at the first on the ground after (so to within
 one sample, 1/20 s of wall time); heartbeats, at 1 Hz, would be 100 s late at speed-up 100.
@@ -16,7 +19,6 @@ MISSION_CURRENT: once the vehicle works on item c, every flown item before c was
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -24,6 +26,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.geo import geodetic_to_enu
+from swarmctl.odometer import Odometer
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 MISSION_STATE_COMPLETE = 5
@@ -80,6 +83,9 @@ class VehicleState:
     landed_wall: float | None = None
     battery_wall: float | None = None
     """Wall receive time of the latest BATTERY_STATUS (the report waits for one after landing)."""
+    current_wall: float | None = None
+    """Wall receive time of the latest MISSION_CURRENT: one after landing has shown every
+    item the vehicle reached, even when their MISSION_ITEM_REACHED were lost."""
     last_heard_wall: float | None = None
     started: bool = False
     """Set by the controller once the mission was started; progress counts from then on."""
@@ -90,6 +96,7 @@ class VehicleState:
     _recent_stamps: deque[tuple[float, float]] = field(
         default_factory=lambda: deque(maxlen=STAMP_WINDOW))
     _speedup: float | None = None
+    _odometer: Odometer | None = None
 
     @property
     def items_reached(self) -> int:
@@ -99,6 +106,11 @@ class VehicleState:
     def battery_read_after_landing(self) -> bool:
         return (self.landed_wall is not None and self.battery_wall is not None
                 and self.battery_wall > self.landed_wall)
+
+    @property
+    def progress_read_after_landing(self) -> bool:
+        return (self.landed_wall is not None and self.current_wall is not None
+                and self.current_wall > self.landed_wall)
 
     @property
     def position(self) -> TrackPoint | None:
@@ -178,7 +190,11 @@ class VehicleState:
         lat0, lon0, alt0 = self.origin
         e, n, _ = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, alt0, lat0, lon0, alt0)
         sim, up = msg.time_boot_ms / 1000.0, msg.relative_alt / 1000.0
-        self._append(TrackPoint(sim, e, n, up))
+        self.track.append(TrackPoint(sim, e, n, up))
+        if self._odometer is None:  # first heard on the ground, where it will return to
+            self._odometer = Odometer((e, n), [self.waypoints[s] for s in sorted(self.waypoints)])
+        if self.started:
+            self.ground_distance_m = self._odometer.add(e, n)
         if self.took_off_s is None:
             if up <= GROUND_M:
                 self._on_ground_s = sim
@@ -186,13 +202,6 @@ class VehicleState:
                 self.took_off_s = self._on_ground_s if self._on_ground_s is not None else sim
         elif self.landed_s is None and up <= GROUND_M:
             self.landed_s, self.landed_wall = sim, self.last_heard_wall
-
-    def _append(self, point: TrackPoint) -> None:
-        if self.track and self.started:
-            last = self.track[-1]
-            self.ground_distance_m += math.hypot(point.east_m - last.east_m,
-                                                 point.north_m - last.north_m)
-        self.track.append(point)
 
     def _reach(self, seq: int, wall: float, inferred: bool) -> list[Reached]:
         """Mark `seq` reached, and first every flown item before it that was not yet."""
@@ -202,17 +211,19 @@ class VehicleState:
         return [*(self._mark(s, wall, True) for s in before), self._mark(seq, wall, inferred)]
 
     def _mark(self, seq: int, wall: float, inferred: bool) -> Reached:
-        """Record the event; a waypoint's own position joins the track (its exact corner)."""
+        """Record the event. A waypoint reported in order joins the drawn track (its exact
+        corner); an inferred one arrives behind later positions, so it stays out."""
         r = Reached(self.sysid, seq, self.sim_now(wall) or 0.0, inferred)
         self.reached[seq] = r
-        if seq in self.waypoints:
+        if seq in self.waypoints and not inferred:
             e, n = self.waypoints[seq]
-            self._append(TrackPoint(r.sim_s, e, n, self.track[-1].up_m if self.track else 0.0))
+            self.track.append(TrackPoint(r.sim_s, e, n, self.track[-1].up_m if self.track else 0.0))
         return r
 
     def _current(self, msg: mavlink.MAVLink_message, wall: float) -> list[Reached]:
         if not self.started:
             return []
+        self.current_wall = wall
         self.current_seq = msg.seq
         complete = getattr(msg, "mission_state", 0) == MISSION_STATE_COMPLETE
         self.mission_complete = self.mission_complete or complete

@@ -64,6 +64,21 @@ def test_ground_track_takes_each_waypoint_corner_and_dates_takeoff_and_landing()
     assert state.ground_distance_m == pytest.approx(300.0 + 400.0, abs=0.05)
 
 
+def test_a_corner_recovered_late_from_mission_current_adds_no_detour() -> None:
+    """MISSION_ITEM_REACHED of seqs 1 and 3 are lost; MISSION_CURRENT (working on seq 4)
+    shows them two samples past the corner."""
+    state = _state()
+    for t, e, n, u, wall in [(0, 0, 0, 0, 0.0), (10, 0, 0, 12, 0.1), (20, 100, 0, 20, 0.2),
+                             (40, 300, 200, 20, 0.4), (50, 300, 300, 20, 0.5)]:
+        state.feed(_pos(t, e, n, u), wall)
+    got = state.feed(_msg(mavlink.MAVLink_mission_current_message(4, 5, 3, 0)), wall=0.55)
+    assert [(r.seq, r.inferred) for r in got] == [(1, True), (3, True)]
+    state.feed(_pos(60, 300, 400, 20), wall=0.6)
+    assert state.ground_distance_m == pytest.approx(300.0 + 400.0, abs=0.05)
+    drawn = [c for p in state.track[-2:] for c in (p.east_m, p.north_m)]
+    assert drawn == pytest.approx([300.0, 300.0, 300.0, 400.0], abs=0.01)  # no corner between
+
+
 def test_failsafe_text_and_uncommanded_rtl_are_failsafes() -> None:
     state = _state()
     state.feed(_msg(mavlink.MAVLink_statustext_message(
