@@ -70,8 +70,9 @@ class EpsilonNet(nn.Module):
     which made it 40 % of a training update.
 
     The first layer acts on [x_t, g, emb(t)], so it splits into three products. `condition`
-    computes g's share once per chain, and `forward` adds x_t's and t's shares per step: the
-    same function, with the widest product done once instead of T times.
+    computes g's share once per chain and `step_share` t's share once per step of the chain;
+    `predict` adds x_t's share: the same function, with the widest product done once instead
+    of T times.
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden: int = 256, t_dim: int = 16):
@@ -91,21 +92,33 @@ class EpsilonNet(nn.Module):
         a = self.action_dim
         return F.linear(obs, first.weight[:, a:a + obs.shape[1]], first.bias)
 
-    def embed(self, t: Tensor) -> Tensor:
-        """The step embedding MLP(sinusoidal(t)), (len(t), t_dim)."""
-        return self.t_mlp(timestep_embedding(t, self.t_dim))
+    def step_share(self, t: Tensor) -> Tensor:
+        """emb(t)'s share of the first layer, emb = MLP(sinusoidal(t)): (len(t), hidden)."""
+        emb = self.t_mlp(timestep_embedding(t, self.t_dim))
+        return F.linear(emb, self.net[0].weight[:, -self.t_dim:])
 
     def forward(self, x_t: Tensor, cond: Tensor, t: Tensor) -> Tensor:
         """eps_theta from x_t, `condition(g)` and the steps t (one per row)."""
-        return self.predict(x_t, cond, self.embed(t))
+        return self.predict(x_t, cond, self.step_share(t))
 
-    def predict(self, x_t: Tensor, cond: Tensor, emb: Tensor) -> Tensor:
-        """eps_theta from x_t, `condition(g)` and the step embeddings `embed(t)`."""
-        first = self.net[0]
-        a = self.action_dim
-        h = cond + F.linear(x_t, first.weight[:, :a]) + F.linear(emb, first.weight[:, -self.t_dim:])
-        _, act1, hidden, act2, out = self.net  # not self.net[1:]: slicing builds a Sequential
-        return out(act2(hidden(act1(h))))
+    def predict(self, x_t: Tensor, cond: Tensor, share: Tensor) -> Tensor:
+        """eps_theta from x_t, `condition(g)` and the steps' `step_share`.
+
+        Functional calls on the layers' own weights: the same arithmetic as calling the
+        modules, without their dispatch (46 against 50 us per prediction at B = 9)."""
+        first, _, hidden, _, out = self.net
+        h = cond + F.linear(x_t, first.weight[:, : self.action_dim]) + share
+        h = F.silu(F.linear(F.silu(h), hidden.weight, hidden.bias))
+        return F.linear(h, out.weight, out.bias)
+
+
+@dataclass(frozen=True)
+class _Chain:
+    key: tuple[tuple[int, int], ...]
+    shares: list[Tensor]
+    eps_coef: list[float]
+    root_alpha: list[float]
+    sigma: list[float]
 
 
 class Diffusion(nn.Module):
@@ -119,6 +132,7 @@ class Diffusion(nn.Module):
         self.register_buffer("betas", schedule.betas)
         self.register_buffer("alphas", schedule.alphas)
         self.register_buffer("alpha_bars", schedule.alpha_bars)
+        self._cached: _Chain | None = None
 
     @property
     def steps(self) -> int:
@@ -137,18 +151,40 @@ class Diffusion(nn.Module):
         else:
             x = torch.zeros(batch, self.action_dim)
         cond = self.eps_net.condition(obs)
-        embs = self.eps_net.embed(torch.arange(1, self.steps + 1))  # all T steps in one call
-        # The step coefficients as Python floats, once per chain: the same float32 values as
-        # per-step tensor arithmetic, without a dozen tiny tensor ops per step.
-        eps_coef = (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist()
-        root_alpha = torch.sqrt(self.alphas).tolist()
-        sigma = torch.sqrt(self.betas).tolist()
+        chain = self._chain()
         for k in reversed(range(self.steps)):
-            eps = self.eps_net.predict(x, cond, embs[k : k + 1])
-            x = (x - eps_coef[k] * eps) / root_alpha[k]
+            eps = self.eps_net.predict(x, cond, chain.shares[k])
+            x = (x - chain.eps_coef[k] * eps) / chain.root_alpha[k]
             if k > 0 and stochastic:
-                x = x + sigma[k] * torch.randn_like(x)
+                x = x + chain.sigma[k] * torch.randn_like(x)
         return x
+
+    def _chain(self) -> _Chain:
+        """What every chain shares: each step's `step_share` and coefficients.
+
+        Kept between calls only where nothing can change it, out of training and without
+        autograd (a decision): the key holds each input tensor's version counter, which every
+        in-place write bumps (an optimiser step, `load_state_dict`), so a cached chain is never
+        stale. A decision's chain then runs T predictions and nothing else: 0.38 against 0.52 ms
+        at T = 5 and B = 9, measured alternating in one process."""
+        tensors = (*self.eps_net.t_mlp.parameters(), self.eps_net.net[0].weight,
+                   self.betas, self.alphas, self.alpha_bars)
+        key = tuple((x.data_ptr(), x._version) for x in tensors)
+        cacheable = not (self.training or torch.is_grad_enabled())
+        if cacheable and self._cached is not None and self._cached.key == key:
+            return self._cached
+        shares = self.eps_net.step_share(torch.arange(1, self.steps + 1))  # all T at once
+        chain = _Chain(
+            key,
+            [shares[k : k + 1] for k in range(self.steps)],
+            # Python floats: the same float32 values as per-step tensor arithmetic, without
+            # a dozen tiny tensor ops per step.
+            (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist(),
+            torch.sqrt(self.alphas).tolist(),
+            torch.sqrt(self.betas).tolist(),
+        )
+        self._cached = chain if cacheable else None
+        return chain
 
     def denoising_loss(self, x_0: Tensor, obs: Tensor) -> Tensor:
         """Eq. 29: E ||eps - eps_theta(sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps, g, t)||^2."""

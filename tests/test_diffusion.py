@@ -71,3 +71,29 @@ def test_denoising_loss_falls_when_the_network_learns_the_noise() -> None:
         opt.step()
     assert first > 0.5
     assert d.denoising_loss(x_0, obs).item() < 0.5 * first
+
+
+def test_a_decision_after_a_weight_update_uses_the_new_weights() -> None:
+    """Decisions keep the chain's step shares between calls; no write may leave them stale:
+    an optimiser step on the step MLP, then `load_state_dict` of another model's weights."""
+    torch.manual_seed(0)
+    d, other = Diffusion(obs_dim=4, action_dim=3, steps=5), Diffusion(obs_dim=4, action_dim=3)
+    obs = torch.randn(6, 4)
+
+    def decide(model: Diffusion) -> torch.Tensor:
+        with torch.no_grad():
+            return model.eval().sample(obs, stochastic=False)
+
+    before = decide(d)
+    assert torch.equal(decide(d), before)  # the second call runs on the kept chain
+    opt = torch.optim.SGD(d.eps_net.t_mlp.parameters(), lr=0.5)
+    d.train()
+    d.sample(obs).sum().backward()
+    opt.step()
+    updated = decide(d)
+    assert not torch.equal(updated, before)
+    fresh = Diffusion(obs_dim=4, action_dim=3)
+    fresh.load_state_dict(d.state_dict())
+    assert torch.equal(decide(fresh), updated)
+    d.load_state_dict(other.state_dict())
+    assert torch.equal(decide(d), decide(other))
