@@ -14,7 +14,8 @@ pipeline never stops on a constraint the agents could have seen. A one-stage loo
 (v, b) tells each row whether v could finish the task alone from cut b and how far it could
 get: without it, a pipeline that runs out of followers before L was the costliest mistake
 (an incomplete task costs about 0.4 of U; measured offline with the same data and budget:
-74 % of the oracle's utility without it, 93 % with it).
+74 % of the oracle's utility without it, 93 % with it). A flag per (v, b) says whether two
+stages could finish from there (`lookahead`).
 
 Grid entries are indexed v * (L + 1) + b. From the leader at cut 0, (v = leader, b = 0)
 means "assign nothing"; (v = follower, b = 0) is the leader forwarding the raw data.
@@ -34,15 +35,27 @@ VALUE_SCALE = 0.1
 """Stage values are O(0.1) of U; divided by this they are O(1) inputs."""
 
 
+LOOKAHEAD_ROWS = 4
+"""Features per cut in `lookahead`."""
+
+
 def context_dim(n_uavs: int, n_actions: int) -> int:
     """Length of the per-agent step features `step_features` adds to the observation."""
-    return 4 + 2 * n_uavs + 6 * n_actions
+    return 4 + 2 * n_uavs + (3 + LOOKAHEAD_ROWS) * n_actions
 
 
 def lookahead(state: DecisionState) -> np.ndarray:
-    """(N, 3 (L+1)): for every UAV v and cut b, whether v alone can run (b, L] and send the
-    result home under C3-C7, that stage's value, and the furthest cut c for which v can run
-    (b, c] and return (a fraction of L). The same in every step of a decision."""
+    """(N, 4 (L+1)): for every UAV v and cut b, whether v alone can run (b, L] and send the
+    result home under C3-C7, that stage's value, the furthest cut c for which v can run
+    (b, c] and return (a fraction of L), and whether two stages can finish: v runs (b, c]
+    and another UAV finishes alone from c. The same in every step of a decision.
+
+    The two-stage flag reads v's stages as they would be with the result sent home: the
+    rate to the next UAV differs from the rate to the leader, so the flag is a hint, not a
+    guarantee (the masks are exact). It is there because a pipeline that needs three or more
+    UAVs had no sign of it in the one-stage look-ahead: in most of the states the oracle
+    completes and the one-stage policy did not, no follower could finish alone from any cut
+    the holder could reach, and the holder ended the pipeline at L - 1."""
     n, n_blocks = state.n_uavs, state.n_blocks
     n_cuts = n_blocks + 1
     b = np.arange(n_cuts)[None, :, None]
@@ -53,7 +66,10 @@ def lookahead(state: DecisionState) -> np.ndarray:
     finish_value = np.where(finish, terms.value[1][:, :, n_blocks], 0.0) / VALUE_SCALE
     furthest = np.where(feasible.any(axis=2),
                         n_blocks - np.argmax(feasible[:, :, ::-1], axis=2), 0) / n_blocks
-    return np.concatenate([finish, finish_value, furthest], axis=1).astype(np.float32)
+    finishers = finish.sum(axis=0)[None, :] - finish  # [v, c]: UAVs other than v finishing from c
+    two_stages = (feasible & (finishers[:, None, :] > 0)).any(axis=2)
+    return np.concatenate([finish, finish_value, furthest, two_stages],
+                          axis=1).astype(np.float32)
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,10 @@ import torch
 
 from policies.env import EnvConfig, SwarmEnv
 from policies.env.assignment import LEADER, Assignment
-from policies.env.decision import StageTable, execute, stage_path, stage_terms
+from policies.env.decision import DecisionState, StageTable, execute, stage_path, stage_terms
 from policies.maddpg import ActorPolicy, MADDPGConfig, actor_input_dim, decide
 from policies.oracle import solve
-from policies.pipeline import Step, context_dim, decode, expert_steps, step_features
+from policies.pipeline import Step, context_dim, decode, expert_steps, lookahead, step_features
 from policies.system_model import SystemConfig
 
 
@@ -47,6 +47,27 @@ def test_the_oracles_steps_are_allowed_moves_and_rebuild_its_assignment() -> Non
         assert decode(state, follow(labels)) == best
         seen_stages.add(len(best.uavs))
     assert len(seen_stages) >= 2, "the states should hold pipelines of several lengths"
+
+
+def test_the_two_stage_flag_is_a_stage_home_then_another_uav_finishing_alone() -> None:
+    """Column block 3 of the look-ahead, against its definition one (v, b) at a time."""
+    def home(state: DecisionState, u: int, a: int, b: int) -> bool:
+        """(a, b] on u with the result sent home keeps C3-C7."""
+        return b > a and bool(stage_terms(state, np.array(u), np.array(a), np.array(b),
+                                          np.array(LEADER)).feasible)
+
+    flags = 0
+    for state in states(3, 30):
+        n, n_blocks = state.n_uavs, state.n_blocks
+        n_cuts = n_blocks + 1
+        got = lookahead(state)[:, 3 * n_cuts:]
+        for v in range(n):
+            for b in range(n_cuts):
+                want = any(home(state, v, b, c) and home(state, w, c, n_blocks)
+                           for c in range(b + 1, n_cuts) for w in range(n) if w != v)
+                assert got[v, b] == want, (v, b)
+                flags += want
+    assert flags > 0, "the states should hold two-stage completions"
 
 
 def test_an_empty_assignment_is_one_move_from_the_leader() -> None:
