@@ -88,13 +88,11 @@ class Step:
         return cls(LEADER, 0, (), (0.0, 0.0))
 
 
-def step_features(state: DecisionState, step: Step, ahead: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def step_features(state: DecisionState, step: Step) -> tuple[np.ndarray, np.ndarray]:
     """(features (N, context_dim) float32, mask (N, L+1) bool): agent v's row describes the
-    move "the holder ends its stage at b and hands to v" for every b. `ahead` is the
-    decision's `lookahead` (computed here if not given)."""
-    features, mask, _ = _moves(state, step, lookahead(state) if ahead is None else ahead,
-                               _terminal_constants(state))
+    move "the holder ends its stage at b and hands to v" for every b. One step on its own;
+    `decode` and `expert_steps` walk a whole pipeline with the look-ahead computed once."""
+    features, mask, _ = _moves(state, step, lookahead(state), _terminal_constants(state))
     return features, mask
 
 
@@ -157,20 +155,24 @@ def advance(step: Step, end: int, nxt: int, value: np.ndarray) -> Step:
     return Step(nxt, end, (*step.used, nxt), prefix)
 
 
-def expert_steps(state: DecisionState, assignment: Assignment) -> Iterator[tuple[Step, int]]:
-    """The steps that build `assignment`, each with its grid label (teacher forcing)."""
+ExpertStep = tuple[Step, int, np.ndarray, np.ndarray]
+"""A teacher-forcing step: where the pipeline stands, the expert's grid label there, and
+that step's features and mask (as `step_features` gives them)."""
+
+
+def expert_steps(state: DecisionState, assignment: Assignment) -> Iterator[ExpertStep]:
+    """The steps that build `assignment`, walked as `decode` walks its own moves: the
+    look-ahead once, each step's features and the value it adds from the same `_moves`."""
     n_cuts = state.n_blocks + 1
+    ahead, const = lookahead(state), _terminal_constants(state)
     step = Step.first()
-    path = stage_path(assignment) if assignment.uavs else []
-    if not path:
-        yield step, LEADER * n_cuts + 0
-        return
+    path = stage_path(assignment) if assignment.uavs else [(LEADER, 0, 0, LEADER)]
     for u, a, b, v in path:
         assert (u, a) == (step.holder, step.start), "stage_path runs in pipeline order"
-        yield step, v * n_cuts + b
+        features, mask, value = _moves(state, step, ahead, const)
+        yield step, v * n_cuts + b, features, mask
         if v != LEADER:
-            value = stage_terms(state, np.array(u), np.array(a), np.array(b), np.array(v)).value
-            step = advance(step, b, v, value)
+            step = advance(step, b, v, value[:, b, v])
 
 
 Scorer = Callable[[np.ndarray, np.ndarray], np.ndarray]

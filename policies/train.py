@@ -28,7 +28,7 @@ from policies.checkpoint import (
 )
 from policies.env.assignment import Assignment
 from policies.maddpg import MADDPG, MADDPGConfig, epsilon
-from policies.pipeline import context_dim, expert_steps, lookahead, step_features
+from policies.pipeline import context_dim, expert_steps
 from policies.replay import ReplayBuffer, StepBuffer
 
 LOG_NAME = "episodes.csv"
@@ -199,13 +199,8 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
 
 def _expert_steps(env: Any, best: Assignment) -> list[tuple[np.ndarray, np.ndarray, int, int]]:
     """The expert's decoding steps in the env's current decision, as the step buffer holds them."""
-    state = env.decision
-    ahead = lookahead(state)
-    out = []
-    for step, label in expert_steps(state, best):
-        features, mask = step_features(state, step, ahead)
-        out.append((features, mask, label, step.holder))
-    return out
+    return [(features, mask, label, step.holder)
+            for step, label, features, mask in expert_steps(env.decision, best)]
 
 
 def _mean(values: list[float]) -> float:

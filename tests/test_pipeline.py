@@ -40,8 +40,9 @@ def test_the_oracles_steps_are_allowed_moves_and_rebuild_its_assignment() -> Non
     for state in states(5, 25):
         best = solve(StageTable.build(state)).assignment
         labels = []
-        for step, label in expert_steps(state, best):
-            _, mask = step_features(state, step)
+        for step, label, features, mask in expert_steps(state, best):
+            want_features, want_mask = step_features(state, step)
+            assert np.array_equal(mask, want_mask) and np.array_equal(features, want_features)
             assert mask.reshape(-1)[label], (step, label)
             labels.append(label)
         assert decode(state, follow(labels)) == best
@@ -72,7 +73,7 @@ def test_the_two_stage_flag_is_a_stage_home_then_another_uav_finishing_alone() -
 
 def test_an_empty_assignment_is_one_move_from_the_leader() -> None:
     state = next(states(3, 1))
-    [(step, label)] = list(expert_steps(state, Assignment()))
+    [(step, label, _, _)] = list(expert_steps(state, Assignment()))
     assert step == Step.first() and label == LEADER * (state.n_blocks + 1)
     assert decode(state, follow([label])) == Assignment()
 
