@@ -27,8 +27,9 @@ LEG_TOLERANCE_M = 5.0
 """How far off its leg a sample on it may lie: the vehicle turns for the next waypoint once
 within the acceptance radius (WP_RADIUS, 2 m by default), so it cuts each corner by that."""
 LOOKAHEAD_LEGS = 2
-"""Legs past the current one a sample may jump to: losing every sample of a whole leg
-between two corners would need about 20 losses in a row at our rates."""
+"""Legs past the current one a sample may jump to. Further would mean every sample of two
+whole legs lost in a row; nearer keeps an off-plan return home from claiming a later leg it
+happens to cross."""
 
 
 def _segment_distance(p: Point, a: Point, b: Point) -> float:
@@ -49,9 +50,9 @@ class Odometer:
     corners: Sequence[Point]
     tolerance_m: float = LEG_TOLERANCE_M
     distance_m: float = 0.0
-    _vertices: list[Point] = field(default_factory=list)
-    _leg: int = 0
-    _last: Point = (0.0, 0.0)
+    _vertices: list[Point] = field(init=False, repr=False)
+    _leg: int = field(init=False, default=0)
+    _last: Point = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._vertices = [self.launch, *self.corners, self.launch]
