@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -69,3 +71,15 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
     assert summary["policy_versions"] == {"0": 2, "1": 4}
     assert [r["policy_version"] for r in summary["per_task"]] == [0, 0, 1, 1, 1, 1]
     assert summary["completed"] == summary["tasks"] == 6 and summary["lost"] == 0
+
+
+def test_a_vehicle_process_loads_the_policy_builder_before_any_push() -> None:
+    """The first push into a fresh vehicle must not import the policy stack: that import
+    made the first swap 176-207 ms against 52-75 ms (`swarmctl bench bus --only hotswap`,
+    alternating, 9 vehicles)."""
+    probe = ("import sys, vehicles_sim.compute.vehicle; "
+             "print(' '.join(m for m in ('policies.checkpoint', 'policies.maddpg') "
+             "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.split() == ["policies.checkpoint", "policies.maddpg"]

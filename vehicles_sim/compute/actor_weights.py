@@ -15,6 +15,14 @@ from typing import Any
 
 from safetensors.torch import load, load_file, save
 
+from policies.checkpoint import (
+    POLICY_WEIGHTS,
+    PolicyMeta,
+    build_actor,
+    read_policy_meta,
+    resolve_policy_dir,
+)
+from policies.maddpg import ActorPolicy
 from policies.policy import Policy
 
 POLICY_JSON = "policy.json"
@@ -30,8 +38,6 @@ def checkpoint_weights(directory: str | Path) -> tuple[bytes, str, Shape, Shape]
     Returns the safetensors bytes, the architecture name and the observation / action shapes
     a vehicle checks before it swaps.
     """
-    from policies.checkpoint import POLICY_WEIGHTS, read_policy_meta, resolve_policy_dir
-
     meta = read_policy_meta(directory)
     tensors = load_file(str(resolve_policy_dir(directory) / POLICY_WEIGHTS))
     data = save(tensors, metadata={POLICY_JSON: meta.to_json()})
@@ -50,9 +56,6 @@ def policy_from_weights(data: bytes, env: Any = None) -> Policy:
 
     `env` is the decider's environment (the pipeline decoder reads `env.decision`); a vehicle
     that only holds the policy passes none."""
-    from policies.checkpoint import PolicyMeta, build_actor
-    from policies.maddpg import ActorPolicy
-
     text = _metadata(data).get(POLICY_JSON)
     if text is None:
         raise ValueError(f"the weights carry no {POLICY_JSON} metadata")
