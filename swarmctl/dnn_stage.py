@@ -39,7 +39,7 @@ from vehicles_sim.bus.codec import TensorFrame, decode_tensors
 from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.policy_msg import PolicySlot
-from vehicles_sim.bus.session import declare_publisher, declare_subscriber
+from vehicles_sim.bus.session import declare_publisher, declare_subscriber, wait_matched
 from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
 
@@ -127,11 +127,9 @@ class DnnStage:
         probes = [declare_publisher(self.session, key, kind) for v in range(n)
                   for key, kind in ((keys.assign(self.spec.run, v), Kind.ASSIGN),
                                     (keys.tensor(self.spec.run, v), Kind.TENSOR))]
-        deadline = time.monotonic() + timeout_s
-        while not all(p.matching_status.matching for p in probes):
-            if time.monotonic() > deadline:
-                raise TimeoutError("vehicles joined but their subscriptions never arrived")
-            await asyncio.sleep(0.01)
+        matched = await asyncio.to_thread(wait_matched, probes, timeout_s)
+        if not matched:
+            raise TimeoutError("vehicles joined but their subscriptions never arrived")
         for probe in probes:
             probe.undeclare()
 

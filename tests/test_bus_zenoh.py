@@ -186,11 +186,11 @@ def test_sigkilled_vehicle_is_noticed_within_one_second(leader: Peer) -> None:
 def test_wait_matched_holds_a_put_until_another_process_subscribes(leader: Peer) -> None:
     pub = declare_publisher(leader.session, keys.tensor(RUN, 7), keys.Kind.TENSOR)
     t0 = time.monotonic()
-    assert not wait_matched(pub, 0.2)
+    assert not wait_matched([pub], 0.2)
     assert time.monotonic() - t0 >= 0.2
     procs = _spawn_vehicles([7], leader.endpoint)
     try:
-        assert wait_matched(pub, 10.0)
+        assert wait_matched([pub], 10.0)
     finally:
         _kill(procs[0])
         pub.undeclare()

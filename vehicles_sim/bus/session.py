@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import zenoh
@@ -41,16 +41,19 @@ def declare_publisher(session: zenoh.Session, key: str, kind: Kind) -> zenoh.Pub
     return session.declare_publisher(key, **qos_options(kind))
 
 
-def wait_matched(publisher: zenoh.Publisher, timeout_s: float, poll_s: float = 0.005) -> bool:
-    """Wait until `publisher` has a matching subscriber; False if none came in `timeout_s`.
+def wait_matched(publishers: Iterable[zenoh.Publisher], timeout_s: float,
+                 poll_s: float = 0.005) -> bool:
+    """Wait until every publisher has a matching subscriber; False if not all had one in
+    `timeout_s`.
 
     A put with no route is dropped, and zenoh keeps no queue for it. A peer that has just
     (re)joined may be handed work before the subscriptions of the peers it must answer have
     reached it: the leader sees the new peer's subscribers first, since each side declares
     its own over the link independently.
     """
+    pending = list(publishers)
     deadline = time.monotonic() + timeout_s
-    while not publisher.matching_status.matching:
+    while not all(p.matching_status.matching for p in pending):
         if time.monotonic() >= deadline:
             return False
         time.sleep(poll_s)

@@ -34,7 +34,12 @@ from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.policy_msg import PolicyMeta, PolicySlot, sign
-from vehicles_sim.bus.session import declare_publisher, declare_subscriber, open_session
+from vehicles_sim.bus.session import (
+    declare_publisher,
+    declare_subscriber,
+    open_session,
+    wait_matched,
+)
 from vehicles_sim.bus.shm import ShmTensorEncoder
 from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
@@ -85,8 +90,8 @@ class Fleet:
         watcher.close()
         probes = [declare_publisher(self.session, keys.tensor(RUN, v), keys.Kind.TENSOR)
                   for v in range(1, n + 1)]
-        while not all(p.matching_status.matching for p in probes):
-            time.sleep(0.01)
+        if not wait_matched(probes, 30):
+            raise RuntimeError("followers joined but their subscriptions never arrived")
         for probe in probes:
             probe.undeclare()
 

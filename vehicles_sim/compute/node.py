@@ -123,7 +123,7 @@ class ComputeNode:
         kind = Kind.TENSOR if nxt is not None else Kind.RESULT
         if key not in self._publishers:
             self._publishers[key] = declare_publisher(self._session, key, kind)
-        if not wait_matched(self._publishers[key], ROUTE_WAIT_S):
+        if not wait_matched([self._publishers[key]], ROUTE_WAIT_S):
             log.warning("vehicle %d: no subscriber on %s after %g s; task %s's frame may be "
                         "dropped", self.vehicle, key, ROUTE_WAIT_S, msg.task)
         self._publishers[key].put(self._encoder.encode(
