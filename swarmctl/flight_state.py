@@ -104,13 +104,14 @@ class VehicleState:
 
     @property
     def battery_read_after_landing(self) -> bool:
-        return (self.landed_wall is not None and self.battery_wall is not None
-                and self.battery_wall > self.landed_wall)
+        return self._after_landing(self.battery_wall)
 
     @property
     def progress_read_after_landing(self) -> bool:
-        return (self.landed_wall is not None and self.current_wall is not None
-                and self.current_wall > self.landed_wall)
+        return self._after_landing(self.current_wall)
+
+    def _after_landing(self, wall: float | None) -> bool:
+        return self.landed_wall is not None and wall is not None and wall > self.landed_wall
 
     @property
     def position(self) -> TrackPoint | None:
