@@ -99,22 +99,40 @@ class EpsilonNet(nn.Module):
 
     def forward(self, x_t: Tensor, cond: Tensor, t: Tensor) -> Tensor:
         """eps_theta from x_t, `condition(g)` and the steps t (one per row)."""
-        return self.predict(x_t, cond, self.step_share(t))
+        return self.predict(x_t, cond, self.step_share(t), self.layers())
 
-    def predict(self, x_t: Tensor, cond: Tensor, share: Tensor) -> Tensor:
-        """eps_theta from x_t, `condition(g)` and the steps' `step_share`.
+    def layers(self) -> tuple[Tensor, ...]:
+        """The weights `predict` multiplies by: x_t's share of the first layer, then the
+        second and last layers' weights and biases (views, so they follow every update)."""
+        first, _, hidden, _, out = self.net
+        return (first.weight[:, : self.action_dim], hidden.weight, hidden.bias, out.weight,
+                out.bias)
+
+    def chain_tensors(self) -> tuple[Tensor, ...]:
+        """Every tensor `step_share` and `layers` read: what a cached chain depends on.
+        Listed rather than walked with `parameters()`, which costs ~0.1 ms a decision."""
+        t_in, _, t_out = self.t_mlp
+        first, _, hidden, _, out = self.net
+        return (t_in.weight, t_in.bias, t_out.weight, t_out.bias, first.weight,
+                hidden.weight, hidden.bias, out.weight, out.bias)
+
+    def predict(self, x_t: Tensor | None, cond: Tensor, share: Tensor,
+                layers: tuple[Tensor, ...]) -> Tensor:
+        """eps_theta from x_t, `condition(g)`, the steps' `step_share` and `layers()`.
 
         Functional calls on the layers' own weights: the same arithmetic as calling the
-        modules, without their dispatch (46 against 50 us per prediction at B = 9)."""
-        first, _, hidden, _, out = self.net
-        h = cond + F.linear(x_t, first.weight[:, : self.action_dim]) + share
-        h = F.silu(F.linear(F.silu(h), hidden.weight, hidden.bias))
-        return F.linear(h, out.weight, out.bias)
+        modules, without their dispatch. x_t = None stands for x_t = 0, whose product is
+        exactly zero and is skipped (the first step of the noise-free chain)."""
+        x_share, hidden_w, hidden_b, out_w, out_b = layers
+        h = cond + share if x_t is None else cond + F.linear(x_t, x_share) + share
+        h = F.silu(F.linear(F.silu(h), hidden_w, hidden_b))
+        return F.linear(h, out_w, out_b)
 
 
 @dataclass(frozen=True)
 class _Chain:
     key: tuple[tuple[int, int], ...]
+    layers: tuple[Tensor, ...]
     shares: list[Tensor]
     eps_coef: list[float]
     root_alpha: list[float]
@@ -144,19 +162,18 @@ class Diffusion(nn.Module):
         `stochastic=False` runs the noise-free chain: x_T = 0 (the prior's mean) and no z,
         so one observation always gives the same x_0."""
         batch = obs.shape[0]
-        if x_T is not None:
-            x = x_T
-        elif stochastic:
+        x: Tensor | None = x_T
+        if x is None and stochastic:
             x = torch.randn(batch, self.action_dim)
-        else:
-            x = torch.zeros(batch, self.action_dim)
         cond = self.eps_net.condition(obs)
         chain = self._chain()
         for k in reversed(range(self.steps)):
-            eps = self.eps_net.predict(x, cond, chain.shares[k])
-            x = (x - chain.eps_coef[k] * eps) / chain.root_alpha[k]
+            eps = self.eps_net.predict(x, cond, chain.shares[k], chain.layers)
+            step = chain.eps_coef[k] * eps
+            x = (-step if x is None else x - step) / chain.root_alpha[k]
             if k > 0 and stochastic:
                 x = x + chain.sigma[k] * torch.randn_like(x)
+        assert x is not None, "a schedule has at least one step"
         return x
 
     def _chain(self) -> _Chain:
@@ -166,9 +183,10 @@ class Diffusion(nn.Module):
         autograd (a decision): the key holds each input tensor's version counter, which every
         in-place write bumps (an optimiser step, `load_state_dict`), so a cached chain is never
         stale. A decision's chain then runs T predictions and nothing else: 0.38 against 0.52 ms
-        at T = 5 and B = 9, measured alternating in one process."""
-        tensors = (*self.eps_net.t_mlp.parameters(), self.eps_net.net[0].weight,
-                   self.betas, self.alphas, self.alpha_bars)
+        at T = 5 and B = 9, measured alternating in one process. Keeping the layers' weight
+        views too and skipping the product of x_T = 0 took a chain from 0.57-0.65 to
+        0.50-0.59 ms (alternating processes, three runs each, on a slower host)."""
+        tensors = (*self.eps_net.chain_tensors(), self.betas, self.alphas, self.alpha_bars)
         key = tuple((x.data_ptr(), x._version) for x in tensors)
         cacheable = not (self.training or torch.is_grad_enabled())
         if cacheable and self._cached is not None and self._cached.key == key:
@@ -176,6 +194,7 @@ class Diffusion(nn.Module):
         shares = self.eps_net.step_share(torch.arange(1, self.steps + 1))  # all T at once
         chain = _Chain(
             key,
+            self.eps_net.layers(),
             [shares[k : k + 1] for k in range(self.steps)],
             # Python floats: the same float32 values as per-step tensor arithmetic, without
             # a dozen tiny tensor ops per step.

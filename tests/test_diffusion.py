@@ -97,3 +97,20 @@ def test_a_decision_after_a_weight_update_uses_the_new_weights() -> None:
     assert torch.equal(decide(fresh), updated)
     d.load_state_dict(other.state_dict())
     assert torch.equal(decide(d), decide(other))
+
+
+def test_the_noise_free_chain_is_the_chain_from_zero_and_follows_a_replaced_layer() -> None:
+    """The noise-free chain skips x_T = 0's product: it equals the chain run from an explicit
+    zero x_T bit for bit. A layer replaced by a new tensor (not written in place) must not
+    leave the kept chain's weight views behind."""
+    torch.manual_seed(0)
+    d = Diffusion(obs_dim=4, action_dim=3, steps=5).eval()
+    obs = torch.randn(6, 4)
+    with torch.no_grad():
+        noise_free = d.sample(obs, stochastic=False)
+        assert torch.equal(noise_free, d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False))
+        out = d.eps_net.net[4]
+        out.weight = torch.nn.Parameter(2.0 * out.weight)
+        replaced = d.sample(obs, stochastic=False)
+        assert not torch.equal(replaced, noise_free)
+        assert torch.equal(replaced, d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False))
