@@ -97,6 +97,10 @@ class MADDPGConfig:
     q_weight: float = 0.1
     """Pipeline decoder: weight of the critic's -Q term against the imitation of the expert's
     steps (cross-entropy through the actor, plus Eq. 29 for the diffusion actor)."""
+    relabel: float = 1.0
+    """Pipeline decoder: share of each update's expert steps seen in a swarm with its
+    followers renumbered at random (`policies.relabel`): exact extra data at no oracle cost.
+    0 trains on the steps as stored (the fourth round's shipped runs)."""
 
 
 def default_decoder(expert: str) -> Decoder:

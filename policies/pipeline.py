@@ -15,7 +15,8 @@ pipeline never stops on a constraint the agents could have seen. A one-stage loo
 get: without it, a pipeline that runs out of followers before L was the costliest mistake
 (an incomplete task costs about 0.4 of U; measured offline with the same data and budget:
 74 % of the oracle's utility without it, 93 % with it). A flag per (v, b) says whether two
-stages could finish from there (`lookahead`).
+stages could finish from there, and two estimates say what U the pipeline could end with
+if v takes over at b (`LookAhead`).
 
 Grid entries are indexed v * (L + 1) + b. From the leader at cut 0, (v = leader, b = 0)
 means "assign nothing"; (v = follower, b = 0) is the leader forwarding the raw data.
@@ -35,8 +36,8 @@ VALUE_SCALE = 0.1
 """Stage values are O(0.1) of U; divided by this they are O(1) inputs."""
 
 
-LOOKAHEAD_ROWS = 4
-"""Features per cut in `lookahead`."""
+LOOKAHEAD_ROWS = 6
+"""Features per cut from `lookahead`: four fixed per decision, two estimates per step."""
 
 
 def context_dim(n_uavs: int, n_actions: int) -> int:
@@ -44,18 +45,41 @@ def context_dim(n_uavs: int, n_actions: int) -> int:
     return 4 + 2 * n_uavs + (3 + LOOKAHEAD_ROWS) * n_actions
 
 
-def lookahead(state: DecisionState) -> np.ndarray:
-    """(N, 4 (L+1)): for every UAV v and cut b, whether v alone can run (b, L] and send the
-    result home under C3-C7, that stage's value, the furthest cut c for which v can run
-    (b, c] and return (a fraction of L), and whether two stages can finish: v runs (b, c]
-    and another UAV finishes alone from c. The same in every step of a decision.
+@dataclass(frozen=True)
+class LookAhead:
+    """What a decision's moves can lead to, computed once per decision.
 
-    The two-stage flag reads v's stages as they would be with the result sent home: the
-    rate to the next UAV differs from the rate to the leader, so the flag is a hint, not a
-    guarantee (the masks are exact). It is there because a pipeline that needs three or more
-    UAVs had no sign of it in the one-stage look-ahead: in most of the states the oracle
+    `rows` (N, 4 (L+1)): for every UAV v and cut b, whether v alone can run (b, L] and send
+    the result home under C3-C7, that stage's value, the furthest cut c for which v can run
+    (b, c] and return (a fraction of L), and whether two stages can finish: v runs (b, c]
+    and another UAV finishes alone from c.
+
+    `to_go` (estimate, channel, N, L+1): two estimates of what U gains after v takes over
+    the data at cut b, in both channels of `StageTerms.value` with the terminal constant of
+    where they end. Estimate 0: v runs one stage of its choice and sends the result home.
+    Estimate 1: the best chain of stages from there, with the oracle's one rule relaxed, that
+    a UAV takes one stage at most (any UAV may run any later stage), and every stage priced as
+    if its result went home. A step adds the value so far and the move's own stage value
+    (`_moves`). Neither is the oracle: arg-maxed on their own, as a decoder, they reach 88 %
+    and 89 % of its utility on the 200 held-out states of `swarmctl eval` (the greedy, 68 %).
+
+    The two-stage flag and estimate 1 read stages as they would be with the result sent home:
+    the rate to the next UAV differs from the rate to the leader, so they are hints, not
+    guarantees (the masks are exact). The flag is there because a pipeline that needs three or
+    more UAVs had no sign of it in the one-stage look-ahead: in most of the states the oracle
     completes and the one-stage policy did not, no follower could finish alone from any cut
-    the holder could reach, and the holder ended the pipeline at L - 1."""
+    the holder could reach, and the holder ended the pipeline at L - 1. The estimates are
+    there because the policy's costliest misses were incomplete tasks ended early (the leader
+    running (0, 9] where a follower could run (0, 18]) and completions that need a chain.
+    """
+
+    rows: np.ndarray
+    to_go: np.ndarray
+
+
+def lookahead(state: DecisionState, const: np.ndarray) -> LookAhead:
+    """The `LookAhead` of one decision (`const`: `terminal_constants`), from one
+    `stage_terms` call over every stage (v, b, c) sent home."""
     n, n_blocks = state.n_uavs, state.n_blocks
     n_cuts = n_blocks + 1
     b = np.arange(n_cuts)[None, :, None]
@@ -68,8 +92,30 @@ def lookahead(state: DecisionState) -> np.ndarray:
                         n_blocks - np.argmax(feasible[:, :, ::-1], axis=2), 0) / n_blocks
     finishers = finish.sum(axis=0)[None, :] - finish  # [v, c]: UAVs other than v finishing from c
     two_stages = (feasible & (finishers[:, None, :] > 0)).any(axis=2)
-    return np.concatenate([finish, finish_value, furthest, two_stages],
-                          axis=1).astype(np.float32)
+    rows = np.concatenate([finish, finish_value, furthest, two_stages], axis=1)
+    value = np.broadcast_to(terms.value, (2, n, n_cuts, n_cuts))  # -inf where infeasible
+    one_stage = np.stack([np.max(value[0, :, :, 1:n_blocks] + const[1:n_blocks], axis=2,
+                                 initial=-np.inf),
+                          value[1, :, :, n_blocks] + const[n_blocks]])
+    stop = np.full((2, n_cuts), -np.inf)  # where each channel of U may end
+    stop[0, 1:n_blocks], stop[1, n_blocks] = const[1:n_blocks], const[n_blocks]
+    ends = _chain_ends(value.max(axis=1), stop, n - 1)
+    chain = np.max(value + ends[:, None, None, :], axis=3)
+    return LookAhead(rows.astype(np.float32), np.stack([one_stage, chain]))
+
+
+def _chain_ends(best: np.ndarray, stop: np.ndarray, stages: int) -> np.ndarray:
+    """(channel, L+1): the most a relaxed chain (`LookAhead`, estimate 1) of at most `stages`
+    more stages can add once a stage has ended at cut c and sent the data home: stop there
+    (`stop`, the terminal constant where a channel may end) or let the best UAV for it run
+    (c, d] (`best`: [channel, c, d], -inf unless d > c), and go on from d."""
+    ends = stop
+    for _ in range(stages):
+        longer = np.maximum(stop, np.max(best + ends[:, None, :], axis=2))
+        if np.array_equal(longer, ends):
+            break
+        ends = longer
+    return ends
 
 
 @dataclass(frozen=True)
@@ -92,11 +138,22 @@ def step_features(state: DecisionState, step: Step) -> tuple[np.ndarray, np.ndar
     """(features (N, context_dim) float32, mask (N, L+1) bool): agent v's row describes the
     move "the holder ends its stage at b and hands to v" for every b. One step on its own;
     `decode` and `expert_steps` walk a whole pipeline with the look-ahead computed once."""
-    features, mask, _ = _moves(state, step, lookahead(state), _terminal_constants(state))
+    const = terminal_constants(state)
+    features, mask, _ = _moves(state, step, lookahead(state, const), const)
     return features, mask
 
 
-def _moves(state: DecisionState, step: Step, ahead: np.ndarray, const: np.ndarray
+def relabelled_feature_columns(order: np.ndarray, n_actions: int) -> np.ndarray:
+    """(..., context_dim) int: `relabelled_columns` for a `step_features` row. Only the shared
+    holder and used one-hots name UAVs; everything after them is the row's own agent's."""
+    n = order.shape[-1]
+    rest = np.arange(4 + 2 * n, context_dim(n, n_actions))
+    lead = order.shape[:-1]
+    return np.concatenate([np.broadcast_to(np.arange(4), (*lead, 4)), 4 + order, 4 + n + order,
+                           np.broadcast_to(rest, (*lead, len(rest)))], axis=-1)
+
+
+def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`step_features` plus every move's stage value, (2, L+1, N) in both channels of
     `StageTerms.value` (what `advance` adds to the prefix)."""
@@ -134,11 +191,28 @@ def _moves(state: DecisionState, step: Step, ahead: np.ndarray, const: np.ndarra
     rows[:, len(shared) + n_cuts: len(shared) + 2 * n_cuts] = mask.T
     rows[LEADER, len(shared) + 2 * n_cuts: len(shared) + 3 * n_cuts] = np.where(
         mask[:, LEADER], end_total, 0.0) / VALUE_SCALE
-    rows[:, len(shared) + 3 * n_cuts:] = ahead
+    rows[:, len(shared) + 3 * n_cuts: len(shared) + 7 * n_cuts] = ahead.rows
+    estimates = _estimates(step, ahead, both, end_total, mask, const)
+    rows[:, len(shared) + 7 * n_cuts:] = estimates.transpose(1, 0, 2).reshape(n, -1)
     return rows.astype(np.float32), mask.T.copy(), both
 
 
-def _terminal_constants(state: DecisionState) -> np.ndarray:
+def _estimates(step: Step, ahead: LookAhead, both: np.ndarray, end_total: np.ndarray,
+               mask: np.ndarray, const: np.ndarray) -> np.ndarray:
+    """(estimate, N, L+1): U at the end of the pipeline, by each `LookAhead.to_go` estimate,
+    if the holder hands to v at cut b. A v with no stage of its own to run ends the pipeline
+    at b, as `decode` does, so it reads as ending there; so does the leader's row (the
+    leader runs no stage after the first). Zero where the move is masked; scaled as the
+    stage values."""
+    prefix = np.asarray(step.prefix)
+    handed = prefix[:, None, None] + both.transpose(0, 2, 1)  # [channel, v, b]
+    total = np.max(handed[None] + ahead.to_go, axis=1)
+    ended = np.where(mask[:, LEADER], end_total, prefix[0] + const[step.start])
+    total = np.where(np.isfinite(total), total, ended)
+    return np.where(mask.T, total, 0.0) / VALUE_SCALE
+
+
+def terminal_constants(state: DecisionState) -> np.ndarray:
     """`terminal_constant` at every cut: affine in the cut below L (gamma l_completed)."""
     n_blocks = state.n_blocks
     c0 = terminal_constant(state, 0)
@@ -164,7 +238,8 @@ def expert_steps(state: DecisionState, assignment: Assignment) -> Iterator[Exper
     """The steps that build `assignment`, walked as `decode` walks its own moves: the
     look-ahead once, each step's features and the value it adds from the same `_moves`."""
     n_cuts = state.n_blocks + 1
-    ahead, const = lookahead(state), _terminal_constants(state)
+    const = terminal_constants(state)
+    ahead = lookahead(state, const)
     step = Step.first()
     path = stage_path(assignment) if assignment.uavs else [(LEADER, 0, 0, LEADER)]
     for u, a, b, v in path:
@@ -185,7 +260,8 @@ def decode(state: DecisionState, score: Scorer) -> Assignment:
     A holder with no feasible move at all ends the pipeline before its own stage; `execute`
     then returns the previous stage's result home, as it does for any broken stage."""
     n_cuts = state.n_blocks + 1
-    ahead, const = lookahead(state), _terminal_constants(state)
+    const = terminal_constants(state)
+    ahead = lookahead(state, const)
     step = Step.first()
     uavs: list[int] = []
     ends: list[int] = []

@@ -29,6 +29,7 @@ from policies.checkpoint import (
 from policies.env.assignment import Assignment
 from policies.maddpg import MADDPG, MADDPGConfig, epsilon
 from policies.pipeline import context_dim, expert_steps
+from policies.relabel import follower_orders, relabel
 from policies.replay import ReplayBuffer, StepBuffer
 
 LOG_NAME = "episodes.csv"
@@ -181,6 +182,9 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
             t0 = time.perf_counter()
             batch = replay.sample(cfg.batch_size, rng)
             step_batch = replay.sample_steps(cfg.step_batch_size, rng) if learner.pipeline else None
+            if step_batch is not None and cfg.relabel > 0:
+                orders = follower_orders(rng, len(step_batch.label), len(agents), cfg.relabel)
+                step_batch = relabel(step_batch, orders)
             losses.append(learner.update(batch, step_batch))
             update_s.append(time.perf_counter() - t0)
         if all(terms.get(a, False) or truncs.get(a, False) for a in agents):

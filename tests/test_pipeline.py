@@ -3,6 +3,10 @@ constraint, and a policy that decodes this way refuses to decide without the sta
 
 from __future__ import annotations
 
+import functools
+import itertools
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 import torch
@@ -12,12 +16,21 @@ from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import DecisionState, StageTable, execute, stage_path, stage_terms
 from policies.maddpg import ActorPolicy, MADDPGConfig, actor_input_dim, decide
 from policies.oracle import solve
-from policies.pipeline import Step, context_dim, decode, expert_steps, lookahead, step_features
+from policies.pipeline import (
+    VALUE_SCALE,
+    Step,
+    context_dim,
+    decode,
+    expert_steps,
+    lookahead,
+    step_features,
+    terminal_constants,
+)
 from policies.system_model import SystemConfig
 
 
-def states(n_uavs: int, count: int, seed: int = 0):
-    env = SwarmEnv(EnvConfig(system=SystemConfig(n_uavs=n_uavs), models=(("alexnet", 224),)))
+def states(n_uavs: int, count: int, seed: int = 0, model: tuple[str, int] = ("alexnet", 224)):
+    env = SwarmEnv(EnvConfig(system=SystemConfig(n_uavs=n_uavs), models=(model,)))
     for k in range(count):
         env.reset(seed=seed * 1000 + k)
         yield env.decision
@@ -61,7 +74,7 @@ def test_the_two_stage_flag_is_a_stage_home_then_another_uav_finishing_alone() -
     for state in states(3, 30):
         n, n_blocks = state.n_uavs, state.n_blocks
         n_cuts = n_blocks + 1
-        got = lookahead(state)[:, 3 * n_cuts:]
+        got = lookahead(state, terminal_constants(state)).rows[:, 3 * n_cuts:]
         for v in range(n):
             for b in range(n_cuts):
                 want = any(home(state, v, b, c) and home(state, w, c, n_blocks)
@@ -139,3 +152,75 @@ def test_a_pipeline_checkpoint_decides_the_same_from_disk_and_from_the_bus(tmp_p
         assert from_bus.act(observations) == from_disk.act(observations)
     with pytest.raises(ValueError, match="decision state"):
         policy_from_weights(data).act(observations)
+
+
+def estimate_columns(n_uavs: int, n_cuts: int, k: int) -> slice:
+    """Where `LookAhead.to_go` estimate k sits in a feature row: after the shared context
+    (4 + 2N), the stage values, the mask, the end totals and the four fixed look-ahead rows."""
+    start = 4 + 2 * n_uavs + (7 + k) * n_cuts
+    return slice(start, start + n_cuts)
+
+
+def test_the_one_stage_estimate_is_the_utility_of_that_pipeline_as_the_env_scores_it() -> None:
+    """At the first step, estimate 0 of "the leader hands the raw data to v" is the best U the
+    environment gives v running one stage (0, c] alone; the leader's row is U of ending at b."""
+    checked = 0
+    for state in states(4, 20, seed=2):
+        n_cuts = state.n_blocks + 1
+        features, mask = step_features(state, Step.first())
+        got = features[:, estimate_columns(4, n_cuts, 0)] * VALUE_SCALE
+
+        def utility(assignment: Assignment, state: DecisionState = state) -> float:
+            out = execute(state, assignment)
+            return out.utility if out.executed == assignment else -np.inf
+
+        for v in range(1, 4):
+            if not mask[v, 0]:
+                continue
+            want = max(utility(Assignment((v,), (c,))) for c in range(1, n_cuts))
+            if np.isfinite(want):
+                assert got[v, 0] == pytest.approx(want, abs=1e-6), v
+                checked += 1
+        for b in np.flatnonzero(mask[LEADER, 1:]) + 1:
+            assert got[LEADER, b] == pytest.approx(utility(Assignment((LEADER,), (b,))), abs=1e-6)
+    assert checked > 10
+
+
+def test_the_chain_estimate_is_the_best_chain_of_home_bound_stages_any_uav_may_repeat() -> None:
+    """Estimate 1 at the first step against an enumeration of every chain of at most N
+    stages, each stage priced by `stage_terms` as if sent home, any UAV running any of them.
+    The states must hold chains of three stages or more that beat every shorter one."""
+    def home(state: DecisionState, u: int, a: int, b: int) -> np.ndarray:
+        terms = stage_terms(state, np.array(u), np.array(a), np.array(b), np.array(LEADER))
+        return terms.value if b > a and terms.feasible else np.full(2, -np.inf)
+
+    def chains(state: DecisionState, stages: int) -> Callable[[int, int], np.ndarray]:
+        """(v, c) -> the best chain in both channels: v runs (0, c], then `stages` more."""
+        const, n_blocks = terminal_constants(state), state.n_blocks
+
+        @functools.cache
+        def after(p: int, left: int) -> np.ndarray:
+            out = np.array([const[p] if 0 < p < n_blocks else -np.inf,
+                            const[p] if p == n_blocks else -np.inf])
+            for w, d in itertools.product(range(state.n_uavs), range(p + 1, n_blocks + 1)):
+                if left:
+                    out = np.maximum(out, home(state, w, p, d) + after(d, left - 1))
+            return out
+
+        return lambda v, c: home(state, v, 0, c) + after(c, stages)
+
+    compared = longer = 0
+    for state in states(4, 12, seed=3, model=("yolov5s", 320)):
+        n_cuts = state.n_blocks + 1
+        features, mask = step_features(state, Step.first())
+        got = features[:, estimate_columns(4, n_cuts, 1)] * VALUE_SCALE
+        raw = stage_terms(state, np.array(LEADER), np.array(0), np.array(0), np.arange(4)).value
+        full, short = chains(state, 3), chains(state, 1)
+        for v in np.flatnonzero(mask[1:, 0]) + 1:
+            want = np.max(raw[:, v] + np.max([full(v, c) for c in range(1, n_cuts)], axis=0))
+            if np.isfinite(want):
+                assert got[v, 0] == pytest.approx(want, abs=1e-6), v
+                compared += 1
+                two = np.max(raw[:, v] + np.max([short(v, c) for c in range(1, n_cuts)], axis=0))
+                longer += bool(want > two + 1e-9)
+    assert compared >= 10 and longer >= 1, (compared, longer)

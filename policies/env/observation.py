@@ -81,3 +81,21 @@ def observe(swarm: Swarm, l_completed: int) -> np.ndarray:
     ).astype(np.float32)
     return np.concatenate([np.broadcast_to(shared, (n, len(shared))),
                            np.eye(n, dtype=np.float32)], axis=1)
+
+
+def relabelled_columns(order: np.ndarray) -> np.ndarray:
+    """(..., observation_dim(N)) int: the columns that turn an observation row into the same
+    row of the swarm relabelled so that its UAV i is UAV `order[..., i]` here (the layout of
+    `observe`; the leader stays 0). For relabelling followers, which are exchangeable: the
+    environment draws each one's place, links and load the same way (`Swarm`)."""
+    n = order.shape[-1]
+    per_uav = [order + start for start in (4, 4 + n, 4 + 2 * n)]
+    positions = (4 + 3 * n + 3 * order[..., :, None] + np.arange(3)).reshape(*order.shape[:-1], -1)
+    base = 6 + 6 * n
+    ratios = [order + base + k * n for k in range(6)]
+    links = base + 6 * n + (order[..., :, None] * n + order[..., None, :]).reshape(
+        *order.shape[:-1], -1)
+    fixed = np.broadcast_to(np.arange(4), (*order.shape[:-1], 4))
+    target = np.broadcast_to(4 + 6 * n + np.arange(2), (*order.shape[:-1], 2))
+    return np.concatenate([fixed, *per_uav, positions, target, *ratios, links,
+                           base + 6 * n + n * n + order], axis=-1)
