@@ -57,10 +57,10 @@ class LookAhead:
     `to_go` (estimate, channel, N, L+1): two estimates of what U gains after v takes over
     the data at cut b, in both channels of `StageTerms.value` with the terminal constant of
     where they end. Estimate 0: v runs one stage of its choice and sends the result home.
-    Estimate 1: the best chain of stages from there, with the oracle's one rule relaxed, that
-    a UAV takes one stage at most (any UAV may run any later stage), and every stage priced as
-    if its result went home. A step adds the value so far and the move's own stage value
-    (`_moves`). Neither is the oracle: arg-maxed on their own, as a decoder, they reach 88 %
+    Estimate 1: the best chain of at most N stages from there, every stage priced as if its
+    result went home, and with the oracle's rule that a UAV runs one stage at most dropped
+    (any UAV may run any later stage). A step adds the value so far and the move's own stage
+    value (`_moves`). Neither is the oracle: arg-maxed on their own, as a decoder, they reach 88 %
     and 89 % of its utility on the 200 held-out states of `swarmctl eval` (the greedy, 68 %).
 
     The two-stage flag and estimate 1 read stages as they would be with the result sent home:

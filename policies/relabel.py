@@ -8,9 +8,11 @@ and its own row by a one-hot index: without help it has to learn each follower's
 vector separately, from the few states where that follower mattered. A relabelled copy of an
 expert step costs a gather, and the oracle's ~12 ms per label is most of a rollout.
 
-Measured on the fourth round's policy, 200 states along the oracle's own trajectories: 96.6 %
-of the oracle's utility on the training episodes' states, 90.9 % on held-out ones: the
-actor generalises worse than it fits, which is what more, equivalent data addresses.
+Measured on the policy trained without it, 200 states along the oracle's own trajectories:
+96.6 % of the oracle's utility on the training episodes' states, 90.9 % on held-out ones.
+The actor generalised worse than it fitted, which is what more data of the same kind
+addresses; with relabelling the default policy went from 94.4 to 96.5 % of the oracle on
+`swarmctl eval`'s states (docs/learning.md).
 """
 
 from __future__ import annotations
