@@ -94,14 +94,12 @@ def lookahead(state: DecisionState, const: np.ndarray) -> LookAhead:
     two_stages = (feasible & (finishers[:, None, :] > 0)).any(axis=2)
     rows = np.concatenate([finish, finish_value, furthest, two_stages], axis=1)
     value = np.broadcast_to(terms.value, (2, n, n_cuts, n_cuts))  # -inf where infeasible
-    one_stage = np.stack([np.max(value[0, :, :, 1:n_blocks] + const[1:n_blocks], axis=2,
-                                 initial=-np.inf),
-                          value[1, :, :, n_blocks] + const[n_blocks]])
     stop = np.full((2, n_cuts), -np.inf)  # where each channel of U may end
     stop[0, 1:n_blocks], stop[1, n_blocks] = const[1:n_blocks], const[n_blocks]
-    ends = _chain_ends(value.max(axis=1), stop, n - 1)
-    chain = np.max(value + ends[:, None, None, :], axis=3)
-    return LookAhead(rows.astype(np.float32), np.stack([one_stage, chain]))
+    # Estimate 0 is the chain with no stage after v's own.
+    ends = np.stack([stop, _chain_ends(value.max(axis=1), stop, n - 1)])
+    return LookAhead(rows.astype(np.float32),
+                     np.max(value + ends[:, :, None, None, :], axis=4))
 
 
 def _chain_ends(best: np.ndarray, stop: np.ndarray, stages: int) -> np.ndarray:
@@ -191,9 +189,10 @@ def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
     rows[:, len(shared) + n_cuts: len(shared) + 2 * n_cuts] = mask.T
     rows[LEADER, len(shared) + 2 * n_cuts: len(shared) + 3 * n_cuts] = np.where(
         mask[:, LEADER], end_total, 0.0) / VALUE_SCALE
-    rows[:, len(shared) + 3 * n_cuts: len(shared) + 7 * n_cuts] = ahead.rows
+    fixed_end = len(shared) + 3 * n_cuts + ahead.rows.shape[1]
+    rows[:, len(shared) + 3 * n_cuts: fixed_end] = ahead.rows
     estimates = _estimates(step, ahead, both, end_total, mask, const)
-    rows[:, len(shared) + 7 * n_cuts:] = estimates.transpose(1, 0, 2).reshape(n, -1)
+    rows[:, fixed_end:] = estimates.transpose(1, 0, 2).reshape(n, -1)
     return rows.astype(np.float32), mask.T.copy(), both
 
 
