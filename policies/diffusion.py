@@ -18,6 +18,7 @@ gradient of every clipped entry.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -116,15 +117,14 @@ class EpsilonNet(nn.Module):
         return (t_in.weight, t_in.bias, t_out.weight, t_out.bias, first.weight,
                 hidden.weight, hidden.bias, out.weight, out.bias)
 
-    def predict(self, x_t: Tensor | None, cond: Tensor, share: Tensor,
-                layers: tuple[Tensor, ...]) -> Tensor:
+    def predict(self, x_t: Tensor, cond: Tensor, share: Tensor, layers: tuple[Tensor, ...]
+                ) -> Tensor:
         """eps_theta from x_t, `condition(g)`, the steps' `step_share` and `layers()`.
 
         Functional calls on the layers' own weights: the same arithmetic as calling the
-        modules, without their dispatch. x_t = None stands for x_t = 0, whose product is
-        exactly zero and is skipped (the first step of the noise-free chain)."""
+        modules, without their dispatch."""
         x_share, hidden_w, hidden_b, out_w, out_b = layers
-        h = cond + share if x_t is None else cond + F.linear(x_t, x_share) + share
+        h = cond + F.linear(x_t, x_share) + share
         h = F.silu(F.linear(F.silu(h), hidden_w, hidden_b))
         return F.linear(h, out_w, out_b)
 
@@ -134,9 +134,22 @@ class _Chain:
     key: tuple[tuple[int, int], ...]
     layers: tuple[Tensor, ...]
     shares: list[Tensor]
+    """Step k + 1's `step_share`, (1, hidden)."""
+    stacked: Tensor
+    """All of them, (T, 1, hidden)."""
     eps_coef: list[float]
     root_alpha: list[float]
     sigma: list[float]
+
+    @functools.cached_property
+    def folded(self) -> list[tuple[Tensor, Tensor, float]]:
+        """Per step, the last layer with the reverse step's eps coefficient folded in:
+        x_{t-1} = x_t / sqrt(alpha_t) + h W_t^T + b_t, with (W_t, b_t) the last layer's weight
+        and bias times -beta_t / (sqrt(1 - alpha_bar_t) sqrt(alpha_t)) (Eq. 28 without z).
+        Items: (b_t, W_t^T, 1 / sqrt(alpha_t))."""
+        out_w, out_b = self.layers[3:]
+        return [((-c / r) * out_b, ((-c / r) * out_w).t(), 1.0 / r)
+                for c, r in zip(self.eps_coef, self.root_alpha, strict=True)]
 
 
 class Diffusion(nn.Module):
@@ -159,20 +172,39 @@ class Diffusion(nn.Module):
     def sample(self, obs: Tensor, x_T: Tensor | None = None, stochastic: bool = True) -> Tensor:
         """x_0 from x_T ~ N(0, I) in T reverse steps, conditioned on `obs` (B, obs_dim).
 
-        `stochastic=False` runs the noise-free chain: x_T = 0 (the prior's mean) and no z,
-        so one observation always gives the same x_0."""
-        batch = obs.shape[0]
-        x: Tensor | None = x_T
-        if x is None and stochastic:
-            x = torch.randn(batch, self.action_dim)
+        `stochastic=False` without an `x_T` runs the noise-free chain: x_T = 0 (the prior's
+        mean) and no z, so one observation always gives the same x_0 (`_noise_free`)."""
+        if x_T is None and not stochastic:
+            return self._noise_free(obs)
+        x = torch.randn(obs.shape[0], self.action_dim) if x_T is None else x_T
         cond = self.eps_net.condition(obs)
         chain = self._chain()
         for k in reversed(range(self.steps)):
             eps = self.eps_net.predict(x, cond, chain.shares[k], chain.layers)
-            step = chain.eps_coef[k] * eps
-            x = (-step if x is None else x - step) / chain.root_alpha[k]
+            x = (x - chain.eps_coef[k] * eps) / chain.root_alpha[k]
             if k > 0 and stochastic:
                 x = x + chain.sigma[k] * torch.randn_like(x)
+        return x
+
+    def _noise_free(self, obs: Tensor) -> Tensor:
+        """The chain from x_T = 0 without z, in fewer tensor operations: the product of x_T = 0
+        is skipped, each step's eps coefficient is folded into the last layer (`_Chain.folded`)
+        and the additions are fused into the products. On the CPU a decision's chain is a few
+        dozen operations on a handful of rows, so their count is its cost: 30 instead of 48
+        at T = 5. The same function as `sample` from an explicit zero x_T up to float32
+        rounding (the sums run in another order); used by decisions only, never in training."""
+        chain = self._chain()
+        x_share, hidden_w, hidden_b = chain.layers[:3]
+        conds = self.eps_net.condition(obs) + chain.stacked  # every step's in one operation
+        x: Tensor | None = None
+        for k in reversed(range(self.steps)):
+            h = conds[k]
+            if x is not None:
+                h = torch.addmm(h, x, x_share.t())
+            h = F.silu(F.linear(F.silu(h, inplace=True), hidden_w, hidden_b), inplace=True)
+            out_b, out_t, inv_root_alpha = chain.folded[k]
+            step = torch.addmm(out_b, h, out_t)
+            x = step if x is None else step.add_(x, alpha=inv_root_alpha)
         assert x is not None, "a schedule has at least one step"
         return x
 
@@ -196,6 +228,7 @@ class Diffusion(nn.Module):
             key,
             self.eps_net.layers(),
             [shares[k : k + 1] for k in range(self.steps)],
+            shares[:, None, :],
             # Python floats: the same float32 values as per-step tensor arithmetic, without
             # a dozen tiny tensor ops per step.
             (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist(),

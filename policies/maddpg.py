@@ -342,8 +342,10 @@ def decide(actor: nn.Module, decoder: Decoder, obs: np.ndarray,
     if state is None:
         raise ValueError("the pipeline decoder needs the decision state (the stage terms)")
 
+    agents = with_agent_ids(obs_t)  # the same every step: `pipeline_inputs`, built once
+
     def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        return actor(pipeline_inputs(obs_t, torch.from_numpy(features))).numpy()
+        return actor(torch.cat([agents, torch.from_numpy(features)], dim=-1)).numpy()
 
     return np.array(decode(state, score).to_actions(len(obs)))
 

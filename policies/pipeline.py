@@ -24,6 +24,7 @@ means "assign nothing"; (v = follower, b = 0) is the leader forwarding the raw d
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -75,31 +76,77 @@ class LookAhead:
 
     rows: np.ndarray
     to_go: np.ndarray
+    first_value: np.ndarray
+    """(channel, L+1, N): `StageTerms.value` of the first step's moves (leader, 0, b, v)."""
+    first_feasible: np.ndarray
+    """(L+1, N): their `StageTerms.feasible`."""
 
 
 def lookahead(state: DecisionState, const: np.ndarray) -> LookAhead:
     """The `LookAhead` of one decision (`const`: `terminal_constants`), from one
-    `stage_terms` call over every stage (v, b, c) sent home."""
+    `stage_terms` call over every stage (v, b, c) sent home and the first step's moves
+    (`_Stages`)."""
     n, n_blocks = state.n_uavs, state.n_blocks
     n_cuts = n_blocks + 1
-    b = np.arange(n_cuts)[None, :, None]
-    c = np.arange(n_cuts)[None, None, :]
-    terms = stage_terms(state, np.arange(n)[:, None, None], b, c, np.array(LEADER))
-    feasible = np.broadcast_to(terms.feasible, (n, n_cuts, n_cuts)) & (c > b)
+    at = _Stages.of(n, n_blocks)
+    terms = stage_terms(state, at.u, at.a, at.b, at.v)
+    k = at.n_home
+    value = np.full(2 * n * n_cuts * n_cuts, -np.inf)  # [channel, v, b, c], -inf unless a stage
+    value[at.cells] = terms.value[:, :k].ravel()
+    value = value.reshape(2, n, n_cuts, n_cuts)
+    feasible = np.zeros(n * n_cuts * n_cuts, bool)
+    feasible[at.cells[:k]] = terms.feasible[:k]
+    feasible = feasible.reshape(n, n_cuts, n_cuts)
     finish = feasible[:, :, n_blocks]
-    finish_value = np.where(finish, terms.value[1][:, :, n_blocks], 0.0) / VALUE_SCALE
-    furthest = np.where(feasible.any(axis=2),
-                        n_blocks - np.argmax(feasible[:, :, ::-1], axis=2), 0) / n_blocks
+    finish_value = np.where(finish, value[1, :, :, n_blocks], 0.0) / VALUE_SCALE
+    furthest = np.max(feasible * np.arange(n_cuts, dtype=np.int8), axis=2) / n_blocks
     finishers = finish.sum(axis=0)[None, :] - finish  # [v, c]: UAVs other than v finishing from c
     two_stages = (feasible & (finishers[:, None, :] > 0)).any(axis=2)
     rows = np.concatenate([finish, finish_value, furthest, two_stages], axis=1)
-    value = np.broadcast_to(terms.value, (2, n, n_cuts, n_cuts))  # -inf where infeasible
     stop = np.full((2, n_cuts), -np.inf)  # where each channel of U may end
     stop[0, 1:n_blocks], stop[1, n_blocks] = const[1:n_blocks], const[n_blocks]
     # Estimate 0 is the chain with no stage after v's own.
     ends = np.stack([stop, _chain_ends(value.max(axis=1), stop, n - 1)])
     return LookAhead(rows.astype(np.float32),
-                     np.max(value + ends[:, :, None, None, :], axis=4))
+                     np.max(value + ends[:, :, None, None, :], axis=4),
+                     terms.value[:, k:].reshape(2, n_cuts, n),
+                     terms.feasible[k:].reshape(n_cuts, n))
+
+
+@dataclass(frozen=True)
+class _Stages:
+    """Flat (u, a, b, v) of every stage a decision's `lookahead` and first step need, in one
+    `stage_terms` call: first the `n_home` stages (u, b, c, home) for the cuts b < c that u
+    can start from (a follower any, the leader only 0), then the first step's moves
+    (leader, 0, b, v) for every (b, v).
+
+    Stage terms are elementwise, so each entry is the same float a call of its own gives.
+    One call instead of two, over the (v, b, c) that can be stages at all, cost 0.27-0.30
+    against 0.42-0.43 ms on a slow host."""
+
+    u: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    v: np.ndarray
+    n_home: int
+    cells: np.ndarray
+    """Where each stage sent home sits in a flat (channel, N, L+1, L+1) grid, channel 0's
+    entries then channel 1's."""
+
+    @staticmethod
+    @functools.lru_cache(maxsize=8)
+    def of(n: int, n_blocks: int) -> _Stages:
+        n_cuts = n_blocks + 1
+        b, c = np.triu_indices(n_cuts, 1)
+        u = np.concatenate([np.full(n_blocks, LEADER), np.repeat(np.arange(1, n), len(b))])
+        start = np.concatenate([np.zeros(n_blocks, int), np.tile(b, n - 1)])
+        end = np.concatenate([np.arange(1, n_cuts), np.tile(c, n - 1)])
+        cells = (u * n_cuts + start) * n_cuts + end
+        cut, nxt = np.divmod(np.arange(n_cuts * n), n)
+        leader = np.full(len(cut), LEADER)
+        return _Stages(np.concatenate([u, leader]), np.concatenate([start, 0 * leader]),
+                       np.concatenate([end, cut]), np.concatenate([np.full(len(u), LEADER), nxt]),
+                       len(u), np.concatenate([cells, cells + n * n_cuts * n_cuts]))
 
 
 def _chain_ends(best: np.ndarray, stop: np.ndarray, stages: int) -> np.ndarray:
@@ -110,7 +157,7 @@ def _chain_ends(best: np.ndarray, stop: np.ndarray, stages: int) -> np.ndarray:
     ends = stop
     for _ in range(stages):
         longer = np.maximum(stop, np.max(best + ends[:, None, :], axis=2))
-        if np.array_equal(longer, ends):
+        if (longer == ends).all():
             break
         ends = longer
     return ends
@@ -157,40 +204,41 @@ def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
     `StageTerms.value` (what `advance` adds to the prefix)."""
     n, n_blocks = state.n_uavs, state.n_blocks
     n_cuts = n_blocks + 1
-    cuts = np.arange(n_cuts)
-    terms = stage_terms(state, np.array(step.holder), np.array(step.start), cuts[:, None],
-                        np.arange(n)[None, :])
-    channel = (cuts == n_blocks).astype(int)
-    both = np.broadcast_to(terms.value, (2, n_cuts, n))
-    value = both[channel, cuts]  # (b, v)
-    feasible = np.broadcast_to(terms.feasible, (n_cuts, n)).copy()
     at_start = step.holder == LEADER and step.start == 0
-    allowed = np.zeros((n_cuts, n), bool)
-    allowed[step.start if at_start else step.start + 1:] = True
-    allowed[:, list(step.used)] = False
+    if at_start:
+        both, feasible = ahead.first_value, ahead.first_feasible
+    else:
+        terms = stage_terms(state, np.array(step.holder), np.array(step.start),
+                            np.arange(n_cuts)[:, None], np.arange(n)[None, :])
+        both = np.broadcast_to(terms.value, (2, n_cuts, n))
+        feasible = np.broadcast_to(terms.feasible, (n_cuts, n))
+    value = np.concatenate([both[0, :n_blocks], both[1, n_blocks:]])  # (b, v), U's channel at b
+    free = np.ones(n, bool)  # who may run next
+    free[list(step.used)] = False
     if step.holder != LEADER:
-        allowed[:, step.holder] = False
-    mask = allowed & feasible
+        free[step.holder] = False
+    mask = np.zeros((n_cuts, n), bool)
+    first_end = step.start if at_start else step.start + 1
+    mask[first_end:] = feasible[first_end:] & free
     value = np.where(mask, value, 0.0)
     prefix = np.asarray(step.prefix)
-    end_total = prefix[channel] + value[:, LEADER] + const
+    # The prefix in the channel U ends in at b (channel 1 at L, where the task completes).
+    so_far = np.concatenate([np.full(n_blocks, prefix[0]), prefix[1:]])
+    end_total = so_far + value[:, LEADER] + const
     if at_start:  # the "assign nothing" move
         mask[0, LEADER], value[0, LEADER], end_total[0] = True, 0.0, const[0]
-    used = np.zeros(n)
-    used[list(step.used)] = 1.0
-    shared = np.concatenate([
-        [step.start / n_blocks, len(step.used) / n, prefix[0] / VALUE_SCALE,
-         prefix[1] / VALUE_SCALE],
-        np.eye(n)[step.holder], used,
-    ])
+    shared = 4 + 2 * n
     rows = np.zeros((n, context_dim(n, n_cuts)))
-    rows[:, : len(shared)] = shared
-    rows[:, len(shared): len(shared) + n_cuts] = value.T / VALUE_SCALE
-    rows[:, len(shared) + n_cuts: len(shared) + 2 * n_cuts] = mask.T
-    rows[LEADER, len(shared) + 2 * n_cuts: len(shared) + 3 * n_cuts] = np.where(
+    rows[:, :4] = (step.start / n_blocks, len(step.used) / n, prefix[0] / VALUE_SCALE,
+                   prefix[1] / VALUE_SCALE)
+    rows[:, 4 + step.holder] = 1.0
+    rows[:, [4 + n + v for v in step.used]] = 1.0
+    rows[:, shared: shared + n_cuts] = value.T / VALUE_SCALE
+    rows[:, shared + n_cuts: shared + 2 * n_cuts] = mask.T
+    rows[LEADER, shared + 2 * n_cuts: shared + 3 * n_cuts] = np.where(
         mask[:, LEADER], end_total, 0.0) / VALUE_SCALE
-    fixed_end = len(shared) + 3 * n_cuts + ahead.rows.shape[1]
-    rows[:, len(shared) + 3 * n_cuts: fixed_end] = ahead.rows
+    fixed_end = shared + 3 * n_cuts + ahead.rows.shape[1]
+    rows[:, shared + 3 * n_cuts: fixed_end] = ahead.rows
     estimates = _estimates(step, ahead, both, end_total, mask, const)
     rows[:, fixed_end:] = estimates.transpose(1, 0, 2).reshape(n, -1)
     return rows.astype(np.float32), mask.T.copy(), both

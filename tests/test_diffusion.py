@@ -99,18 +99,23 @@ def test_a_decision_after_a_weight_update_uses_the_new_weights() -> None:
     assert torch.equal(decide(d), decide(other))
 
 
-def test_the_noise_free_chain_is_the_chain_from_zero_and_follows_a_replaced_layer() -> None:
-    """The noise-free chain skips x_T = 0's product: it equals the chain run from an explicit
-    zero x_T bit for bit. A layer replaced by a new tensor (not written in place) must not
-    leave the kept chain's weight views behind."""
+@pytest.mark.parametrize("steps", [1, 2, 5, 10])
+def test_the_noise_free_chain_is_the_chain_from_zero_and_follows_a_replaced_layer(
+        steps: int) -> None:
+    """The noise-free chain folds each step's coefficients into the last layer: it is the
+    chain run from an explicit zero x_T up to float32 rounding. A layer replaced by a new
+    tensor (not written in place) must not leave the kept chain's weights behind."""
     torch.manual_seed(0)
-    d = Diffusion(obs_dim=4, action_dim=3, steps=5).eval()
-    obs = torch.randn(6, 4)
+    d = Diffusion(obs_dim=4, action_dim=3, steps=steps).eval()
+    obs = 3.0 * torch.randn(6, 4)
     with torch.no_grad():
         noise_free = d.sample(obs, stochastic=False)
-        assert torch.equal(noise_free, d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False))
+        from_zero = d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False)
+        assert from_zero.abs().max() > 0.1, "a chain whose output is ~0 would hide a wrong fold"
+        torch.testing.assert_close(noise_free, from_zero, rtol=1e-5, atol=1e-6)
         out = d.eps_net.net[4]
         out.weight = torch.nn.Parameter(2.0 * out.weight)
         replaced = d.sample(obs, stochastic=False)
-        assert not torch.equal(replaced, noise_free)
-        assert torch.equal(replaced, d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False))
+        assert not torch.allclose(replaced, noise_free, rtol=1e-3)
+        torch.testing.assert_close(
+            replaced, d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False), rtol=1e-5, atol=1e-6)

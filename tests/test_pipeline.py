@@ -224,3 +224,59 @@ def test_the_chain_estimate_is_the_best_chain_of_home_bound_stages_any_uav_may_r
                 two = np.max(raw[:, v] + np.max([short(v, c) for c in range(1, n_cuts)], axis=0))
                 longer += bool(want > two + 1e-9)
     assert compared >= 10 and longer >= 1, (compared, longer)
+
+
+def test_the_look_ahead_and_first_step_read_the_same_floats_as_stage_terms_calls_of_their_own(
+        ) -> None:
+    """`lookahead` scores every stage it needs in one flat `stage_terms` call. Its finish,
+    finish-value and furthest-cut rows and the first step's moves must be what a call per
+    stage (v, b, c) and one call over the first step's (b, v) give, to the last bit."""
+    for state in states(4, 8, seed=5, model=("yolov5s", 320)):
+        n, n_blocks = state.n_uavs, state.n_blocks
+        n_cuts = n_blocks + 1
+        ahead = lookahead(state, terminal_constants(state))
+        first = stage_terms(state, np.array(LEADER), np.array(0), np.arange(n_cuts)[:, None],
+                            np.arange(n)[None, :])
+        assert np.array_equal(ahead.first_value, first.value)
+        assert np.array_equal(ahead.first_feasible, first.feasible)
+        finish, value, furthest = (ahead.rows[:, k * n_cuts:(k + 1) * n_cuts] for k in range(3))
+        for v, b in itertools.product(range(n), range(n_cuts)):
+            home = [stage_terms(state, np.array(v), np.array(b), np.array(c), np.array(LEADER))
+                    for c in range(n_cuts)]
+            ok = [c for c in range(b + 1, n_cuts) if home[c].feasible]
+            assert finish[v, b] == (n_blocks in ok)
+            want = float(home[n_blocks].value[1]) / VALUE_SCALE if n_blocks in ok else 0.0
+            assert value[v, b] == np.float32(want)
+            assert furthest[v, b] == np.float32(max(ok, default=0) / n_blocks)
+
+
+def test_the_shipped_policy_decides_as_its_chain_run_from_an_explicit_zero() -> None:
+    """Decisions run the noise-free chain folded for speed (`Diffusion._noise_free`). On the
+    shipped default policy it must pick every held-out state's pipeline as the textbook chain
+    from x_T = 0 does: its rounding is ~1e-5, the closest top-two scores ~1e-3 apart."""
+    from policies.checkpoint import load_policy
+    from policies.evaluate import state_seed
+    from policies.maddpg import with_agent_ids
+    from policies.train import EnvSpec
+
+    env = EnvSpec().make()
+    policy = load_policy("default", env)
+    diffusion = policy.actor.diffusion
+
+    def scorer(rows: torch.Tensor, textbook: bool) -> Callable[..., np.ndarray]:
+        def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
+            x = torch.cat([rows, torch.from_numpy(features)], dim=-1)
+            zero = torch.zeros(len(x), diffusion.action_dim) if textbook else None
+            with torch.no_grad():
+                return diffusion.sample(x, x_T=zero, stochastic=False).numpy()
+        return score
+
+    built = 0
+    for k in range(40):
+        observations, _ = env.reset(seed=state_seed(0, k))
+        obs = np.stack([observations[a] for a in policy.agents]).astype(np.float32)
+        rows = with_agent_ids(torch.from_numpy(obs))
+        fast = decode(env.decision, scorer(rows, textbook=False))
+        assert fast == decode(env.decision, scorer(rows, textbook=True)), k
+        built += len(fast.uavs) > 1
+    assert built >= 5, "the states should include pipelines of several stages"

@@ -131,6 +131,11 @@ class DecisionState:
         x = self.energy_left_j / self.battery_j
         return x, float(np.mean(x))
 
+    @functools.cached_property
+    def u3_before(self) -> float:
+        """u3 (Eq. 22) before the decision: every `terminal_constant`'s share of it."""
+        return sm.u3_balance(*self.u3_base())
+
 
 @dataclass(frozen=True)
 class StageTerms:
@@ -270,12 +275,11 @@ def terminal_constant(state: DecisionState, l_completed: int) -> float:
     """The part of U no stage carries: theta u3 before the decision and epsilon u2 without
     its AoI term (alpha for a completed task, gamma l_completed - beta tau_max otherwise)."""
     w = state.weights
-    x, mean = state.u3_base()
     if l_completed == state.n_blocks:
         u2_fixed = w.alpha
     else:
         u2_fixed = w.gamma * l_completed - w.beta * state.deadline_s
-    return w.theta * sm.u3_balance(x, mean) + w.epsilon * u2_fixed
+    return w.theta * state.u3_before + w.epsilon * u2_fixed
 
 
 def path_terms(state: DecisionState, path: list[tuple[int, int, int, int]]) -> StageTerms:
