@@ -215,9 +215,8 @@ class Diffusion(nn.Module):
         autograd (a decision): the key holds each input tensor's version counter, which every
         in-place write bumps (an optimiser step, `load_state_dict`), so a cached chain is never
         stale. A decision's chain then runs T predictions and nothing else: 0.38 against 0.52 ms
-        at T = 5 and B = 9, measured alternating in one process. Keeping the layers' weight
-        views too and skipping the product of x_T = 0 took a chain from 0.57-0.65 to
-        0.50-0.59 ms (alternating processes, three runs each, on a slower host)."""
+        at T = 5 and B = 9, measured alternating in one process. The layers' weight views are
+        kept too, and `_noise_free`'s folded last layers are derived from them once."""
         tensors = (*self.eps_net.chain_tensors(), self.betas, self.alphas, self.alpha_bars)
         key = tuple((x.data_ptr(), x._version) for x in tensors)
         cacheable = not (self.training or torch.is_grad_enabled())
