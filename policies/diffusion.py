@@ -137,10 +137,8 @@ class EpsilonNet(nn.Module):
 class _Chain:
     key: tuple[tuple[int, int], ...]
     layers: tuple[Tensor, ...]
-    shares: list[Tensor]
-    """Step k + 1's `step_share`, (1, hidden)."""
-    stacked: Tensor
-    """All of them, (T, 1, hidden)."""
+    shares: Tensor
+    """(T, 1, hidden): `shares[k]` is step k + 1's `step_share`."""
     eps_coef: list[float]
     root_alpha: list[float]
     sigma: list[float]
@@ -153,7 +151,7 @@ class _Chain:
         x_share, hidden_w, hidden_b, out_w, out_b = self.layers
         cond_w, cond_b = self.condition
         return _Folded(
-            cond_w.t().contiguous(), cond_b + self.stacked, x_share.t().contiguous(),
+            cond_w.t().contiguous(), cond_b + self.shares, x_share.t().contiguous(),
             hidden_w.t().contiguous(), hidden_b,
             [((-c / r) * out_b, ((-c / r) * out_w).t().contiguous(), 1.0 / r)
              for c, r in zip(self.eps_coef, self.root_alpha, strict=True)])
@@ -255,7 +253,6 @@ class Diffusion(nn.Module):
         chain = _Chain(
             key,
             self.eps_net.layers(),
-            [shares[k : k + 1] for k in range(self.steps)],
             shares[:, None, :],
             # Python floats: the same float32 values as per-step tensor arithmetic, without
             # a dozen tiny tensor ops per step.

@@ -251,7 +251,7 @@ class MADDPG:
             zero = torch.zeros(())
             return zero, zero
         obs = torch.as_tensor(steps.obs)
-        inputs = pipeline_inputs(obs, torch.as_tensor(steps.features))
+        inputs = pipeline_inputs(with_agent_ids(obs), torch.as_tensor(steps.features))
         batch, n, _ = inputs.shape
         mask = torch.as_tensor(steps.mask)
         label = torch.as_tensor(steps.label)
@@ -327,9 +327,11 @@ def actor_input_dim(config: MADDPGConfig, n_agents: int, obs_dim: int, n_actions
     return obs_dim + n_agents + extra
 
 
-def pipeline_inputs(obs: Tensor, features: Tensor) -> Tensor:
-    """(..., N, obs_dim) observations and (..., N, context) step features -> actor rows."""
-    return torch.cat([with_agent_ids(obs), features.to(obs.dtype)], dim=-1)
+def pipeline_inputs(agents: Tensor, features: Tensor) -> Tensor:
+    """Actor rows from (..., N, obs_dim + N) observations with their `with_agent_ids` and
+    (..., N, context) step features. The first part is taken ready-made: a decision's steps
+    share it."""
+    return torch.cat([agents, features.to(agents.dtype)], dim=-1)
 
 
 @torch.no_grad()
@@ -342,10 +344,10 @@ def decide(actor: nn.Module, decoder: Decoder, obs: np.ndarray,
     if state is None:
         raise ValueError("the pipeline decoder needs the decision state (the stage terms)")
 
-    agents = with_agent_ids(obs_t)  # the same every step: `pipeline_inputs`, built once
+    agents = with_agent_ids(obs_t)
 
     def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        return actor(torch.cat([agents, torch.from_numpy(features)], dim=-1)).numpy()
+        return actor(pipeline_inputs(agents, torch.from_numpy(features))).numpy()
 
     return np.array(decode(state, score).to_actions(len(obs)))
 

@@ -256,7 +256,7 @@ def test_the_shipped_policy_decides_as_its_chain_run_from_an_explicit_zero() -> 
     from x_T = 0 does: its rounding is ~1e-5, the closest top-two scores ~1e-3 apart."""
     from policies.checkpoint import load_policy
     from policies.evaluate import state_seed
-    from policies.maddpg import with_agent_ids
+    from policies.maddpg import pipeline_inputs, with_agent_ids
     from policies.train import EnvSpec
 
     env = EnvSpec().make()
@@ -265,7 +265,7 @@ def test_the_shipped_policy_decides_as_its_chain_run_from_an_explicit_zero() -> 
 
     def scorer(rows: torch.Tensor, textbook: bool) -> Callable[..., np.ndarray]:
         def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
-            x = torch.cat([rows, torch.from_numpy(features)], dim=-1)
+            x = pipeline_inputs(rows, torch.from_numpy(features))
             zero = torch.zeros(len(x), diffusion.action_dim) if textbook else None
             with torch.no_grad():
                 return diffusion.sample(x, x_T=zero, stochastic=False).numpy()
