@@ -98,7 +98,7 @@ class EpsilonNet(nn.Module):
 
     def step_share(self, t: Tensor) -> Tensor:
         """emb(t)'s share of the first layer, emb = MLP(sinusoidal(t)): (len(t), hidden)."""
-        emb = self.t_mlp(timestep_embedding(t, self.t_dim))
+        emb = self.t_mlp(timestep_embedding(t, self.t_dim).to(self.net[0].weight.dtype))
         return F.linear(emb, self.net[0].weight[:, -self.t_dim:])
 
     def forward(self, x_t: Tensor, cond: Tensor, t: Tensor) -> Tensor:

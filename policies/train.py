@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from policies.checkpoint import (
     TRAIN_META,
@@ -31,6 +30,7 @@ from policies.maddpg import MADDPG, MADDPGConfig, epsilon
 from policies.pipeline import context_dim, expert_steps
 from policies.relabel import follower_orders, relabel
 from policies.replay import ReplayBuffer, StepBuffer
+from policies.torch_state import torch_settings
 
 LOG_NAME = "episodes.csv"
 LOG_FIELDS = ("episode", "steps", "reward", "utility", "epsilon", "update_ms", "critic_loss",
@@ -74,12 +74,6 @@ class EpisodeLog:
     wall_s: float
 
 
-def seed_everything(seed: int, threads: int = 1) -> None:
-    torch.manual_seed(seed)
-    torch.use_deterministic_algorithms(True)
-    torch.set_num_threads(threads)
-
-
 def episode_seed(seed: int, episode: int) -> int:
     return seed * 100003 + episode
 
@@ -91,13 +85,22 @@ def train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, 
     """Train for `episodes` episodes in total (a resumed run trains only the missing ones).
 
     `threads` is torch's intra-op thread count: results are bit-identical only between runs
-    with the same count."""
+    with the same count. The run seeds torch and turns deterministic kernels on for its own
+    duration; the caller's torch settings and RNG are restored when it returns."""
     if config.expert not in EXPERTS:
         raise ValueError(f"unknown expert {config.expert!r}; known: {', '.join(EXPERTS)}")
     if config.decoder == "pipeline" and config.expert == "none":
         raise ValueError("the pipeline decoder learns from an expert's decoding steps: use "
                          "expert 'oracle', or the 'independent' decoder for pure RL")
-    seed_everything(seed, threads)
+    with torch_settings(threads=threads, deterministic=True, seed=seed):
+        return _train(make_env, config, episodes, seed, out_dir, algo=algo, resume=resume,
+                      checkpoint_every=checkpoint_every, env_spec=env_spec, made_by=made_by,
+                      on_episode=on_episode)
+
+
+def _train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int, out_dir: Path,
+           *, algo: str, resume: bool, checkpoint_every: int, env_spec: dict[str, Any] | None,
+           made_by: str, on_episode: Callable[[EpisodeLog], None] | None) -> list[EpisodeLog]:
     env = make_env()
     agents = list(env.possible_agents)
     obs_dim = int(env.observation_space(agents[0]).shape[0])

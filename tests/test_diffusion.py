@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import pytest
@@ -99,23 +100,52 @@ def test_a_decision_after_a_weight_update_uses_the_new_weights() -> None:
     assert torch.equal(decide(d), decide(other))
 
 
+def _float64_chain(d: Diffusion, obs: torch.Tensor) -> torch.Tensor:
+    """The chain from x_T = 0 on the same float32 weights, evaluated in float64."""
+    wide = copy.deepcopy(d).double()
+    zero = torch.zeros(obs.shape[0], d.action_dim, dtype=torch.float64)
+    return wide.sample(obs.double(), x_T=zero, stochastic=False)
+
+
+def _chain_tolerance(d: Diffusion, reference: torch.Tensor) -> float:
+    """How far a float32 evaluation of the chain may be from its float64 value, whatever
+    the CPU, kernel or thread count. Rounding errors of random sign add up like a random walk
+    (Higham, Accuracy and Stability of Numerical Algorithms, section 2.8): about sqrt(n) unit
+    roundoffs at the scale of the terms for a sum of n terms. A step's widest path is two
+    products of width `hidden`, sqrt(2 hidden) roundoffs; T steps, sqrt(T); the scale is the
+    chain's largest output (at least 1); and a factor 4 of headroom. Against float64 the
+    float32 chains measured 7-29 roundoffs on two CPUs at one and two threads; this allows
+    90 (T = 1) to 290 (T = 10), and a wrong fold is off by more than 0.1."""
+    hidden = d.eps_net.net[2].in_features
+    unit = torch.finfo(torch.float32).eps / 2
+    scale = max(1.0, float(reference.abs().max()))
+    return 4.0 * math.sqrt(2 * hidden) * math.sqrt(d.steps) * unit * scale
+
+
 @pytest.mark.parametrize("steps", [1, 2, 5, 10])
 def test_the_noise_free_chain_is_the_chain_from_zero_and_follows_a_replaced_layer(
         steps: int) -> None:
     """The noise-free chain folds each step's coefficients into the last layer: it is the
-    chain run from an explicit zero x_T up to float32 rounding. A layer replaced by a new
-    tensor (not written in place) must not leave the kept chain's weights behind."""
+    chain run from an explicit zero x_T up to float32 rounding, so both are held to the same
+    chain in float64. A layer replaced by a new tensor (not written in place) must not leave
+    the kept chain's weights behind."""
     torch.manual_seed(0)
     d = Diffusion(obs_dim=4, action_dim=3, steps=steps).eval()
     obs = 3.0 * torch.randn(6, 4)
+
+    def assert_both_are_the_float64_chain(noise_free: torch.Tensor) -> None:
+        from_zero = d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False)
+        reference = _float64_chain(d, obs)
+        tol = _chain_tolerance(d, reference)
+        torch.testing.assert_close(noise_free.double(), reference, rtol=0, atol=tol)
+        torch.testing.assert_close(from_zero.double(), reference, rtol=0, atol=tol)
+
     with torch.no_grad():
         noise_free = d.sample(obs, stochastic=False)
-        from_zero = d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False)
-        assert from_zero.abs().max() > 0.1, "a chain whose output is ~0 would hide a wrong fold"
-        torch.testing.assert_close(noise_free, from_zero, rtol=1e-5, atol=1e-6)
+        assert noise_free.abs().max() > 0.1, "a chain whose output is ~0 would hide a wrong fold"
+        assert_both_are_the_float64_chain(noise_free)
         out = d.eps_net.net[4]
         out.weight = torch.nn.Parameter(2.0 * out.weight)
         replaced = d.sample(obs, stochastic=False)
         assert not torch.allclose(replaced, noise_free, rtol=1e-3)
-        torch.testing.assert_close(
-            replaced, d.sample(obs, x_T=torch.zeros(6, 3), stochastic=False), rtol=1e-5, atol=1e-6)
+        assert_both_are_the_float64_chain(replaced)

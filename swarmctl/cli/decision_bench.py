@@ -58,14 +58,39 @@ def decision_bench(names: tuple[str, ...], states: int, repeats: int, seed: int,
                    as_json: bool) -> None:
     """Wall time of one joint decision (all agents, one thread): median and p90, and the
     actor's share of it."""
-    import numpy as np
-    import torch
-
-    from policies.checkpoint import load_policy, read_policy_meta
+    from policies.torch_state import torch_settings
     from policies.train import EnvSpec
 
-    torch.set_num_threads(1)
     spec = EnvSpec()
+    with torch_settings(threads=1):
+        rows = _measure(spec, names, states, repeats, seed)
+    if as_json:
+        click.echo(json.dumps({"states": states, "repeats": repeats, "seed": seed,
+                               "n_uavs": spec.n_uavs, "model": spec.model,
+                               "input_size": spec.input_size, "rows": rows}, indent=1))
+        return
+    table = Table(title=f"one joint decision, {states} held-out states x {repeats} passes, "
+                        f"N = {spec.n_uavs}, {spec.model}-{spec.input_size}, one thread")
+    for col in ("policy", "actor", "decoder", "median ms", "p90 ms", "actor ms", "rest ms",
+                "actor calls"):
+        table.add_column(col, justify="left" if col in ("policy", "actor", "decoder") else "right")
+    for r in rows:
+        table.add_row(r["policy"], r["actor"], r["decoder"], f"{r['median_ms']:.3f}",
+                      f"{r['p90_ms']:.3f}", f"{r['actor_ms']:.3f}", f"{r['rest_ms']:.3f}",
+                      f"{r['actor_calls']:.2f}")
+    Console(width=max(Console().width, 100)).print(table)
+    click.echo("actor ms: the actor's forward calls in a decision; rest ms: the rest of it "
+               "(the decoder's look-ahead, features and masks); both medians over the states.")
+
+
+def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
+             seed: int) -> list[dict[str, Any]]:
+    """One row per policy: its decisions timed alternating pass by pass, then its actor's
+    share in a pass of its own."""
+    import numpy as np
+
+    from policies.checkpoint import load_policy, read_policy_meta
+
     env = spec.make()
     policies, configs = {}, {}
     for name in dict.fromkeys(names):
@@ -103,23 +128,7 @@ def decision_bench(names: tuple[str, ...], states: int, repeats: int, seed: int,
             "rest_ms": 1e3 * float(np.median(rest)),
             "actor_calls": calls / states,
         })
-    if as_json:
-        click.echo(json.dumps({"states": states, "repeats": repeats, "seed": seed,
-                               "n_uavs": spec.n_uavs, "model": spec.model,
-                               "input_size": spec.input_size, "rows": rows}, indent=1))
-        return
-    table = Table(title=f"one joint decision, {states} held-out states x {repeats} passes, "
-                        f"N = {spec.n_uavs}, {spec.model}-{spec.input_size}, one thread")
-    for col in ("policy", "actor", "decoder", "median ms", "p90 ms", "actor ms", "rest ms",
-                "actor calls"):
-        table.add_column(col, justify="left" if col in ("policy", "actor", "decoder") else "right")
-    for r in rows:
-        table.add_row(r["policy"], r["actor"], r["decoder"], f"{r['median_ms']:.3f}",
-                      f"{r['p90_ms']:.3f}", f"{r['actor_ms']:.3f}", f"{r['rest_ms']:.3f}",
-                      f"{r['actor_calls']:.2f}")
-    Console(width=max(Console().width, 100)).print(table)
-    click.echo("actor ms: the actor's forward calls in a decision; rest ms: the rest of it "
-               "(the decoder's look-ahead, features and masks); both medians over the states.")
+    return rows
 
 
 def register(app: click.Group, bench: click.Group) -> None:

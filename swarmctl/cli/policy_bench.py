@@ -36,12 +36,12 @@ def decision_ms(policy: object, observations: dict, repeats: int) -> float:
 def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bool) -> None:
     """Utility vs the oracle after training, ms per update and per decision, per actor."""
     import numpy as np
-    import torch
 
     from policies.baselines import OraclePolicy
     from policies.checkpoint import load_policy
     from policies.evaluate import score_states, summarise
     from policies.maddpg import MADDPGConfig, default_decoder
+    from policies.torch_state import torch_settings
     from policies.train import EnvSpec, read_log, train
 
     spec = EnvSpec()
@@ -54,13 +54,13 @@ def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bo
                                   decoder=default_decoder(expert))
             train(spec.make, config, episodes, seed, out, algo=actor)
             log = read_log(out / "episodes.csv")
-            torch.set_num_threads(1)
-            env = spec.make()
-            policy = load_policy(out, env)
-            observations, _ = env.reset(seed=seed)
-            ms = decision_ms(policy, observations, 200)
-            scores = score_states({"policy": [policy.bound],
-                                   "oracle": [OraclePolicy]}, spec, states, seed)
+            with torch_settings(threads=1):  # decisions are timed on one thread
+                env = spec.make()
+                policy = load_policy(out, env)
+                observations, _ = env.reset(seed=seed)
+                ms = decision_ms(policy, observations, 200)
+                scores = score_states({"policy": [policy.bound],
+                                       "oracle": [OraclePolicy]}, spec, states, seed)
             summary = summarise(scores, seed)["policy"]
             update = [r["update_ms"] for r in log if not np.isnan(r["update_ms"])]
             rows.append({"actor": "MLP" if actor == "mlp" else f"diffusion T={steps}",

@@ -28,6 +28,7 @@ import torch
 
 from policies.env.assignment import Assignment
 from policies.profile import load_profile
+from policies.torch_state import torch_settings
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg
 from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
@@ -189,12 +190,16 @@ def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int, threads: int 
     process), end-to-end split latency, overhead = end-to-end − Σ compute (bus, codec,
     hand-offs) as % of Σ compute, and the old definition (end-to-end vs whole). `warmup`
     rounds run every slice and the whole model before the clock counts; `threads` > 0 sets
-    torch's threads here as the fleet was started with.
+    torch's threads here, for the bench's duration, as the fleet was started with.
     """
+    with torch_settings(threads=threads):
+        return _split_rows(fleet, counts, rounds, warmup)
+
+
+def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
+                warmup: int) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     from policies.models import build_model
 
-    if threads:
-        torch.set_num_threads(threads)
     model = build_model(MODEL, SIZE, 0)
     image = torch.rand(1, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(0))
     splitter = Splitter(fleet, image, model)
@@ -273,8 +278,8 @@ def _checkpoint(directory: Path, n_uavs: int, obs: int, act: int, seed: int) -> 
     from policies.checkpoint import save_policy
     from policies.maddpg import MADDPGConfig
 
-    torch.manual_seed(seed)
-    actor = make_actor("mlp", obs + n_uavs, act, hidden=64)
+    with torch_settings(seed=seed):
+        actor = make_actor("mlp", obs + n_uavs, act, hidden=64)
     save_policy(directory, actor, CheckpointMeta("maddpg", MADDPGConfig(actor="mlp", hidden=64),
                                                  [f"uav_{i}" for i in range(n_uavs)], obs, act,
                                                  made_by="swarmctl bench bus"))
