@@ -1,10 +1,14 @@
 """MAV_CMD commands that act on the flight (COMMAND_LONG and COMMAND_INT share them).
 
 Commands about messages (intervals, REQUEST_MESSAGE) need the link and live in `endpoint`.
+Every parameter a command reads is checked before the vehicle sees it: a NaN, an infinity
+or a value out of range gets MAV_RESULT_DENIED (ARM_DISARM with param1 neither 0 nor 1:
+MAV_RESULT_UNSUPPORTED, as ArduPilot answers), never an exception or a wrong reading.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -14,6 +18,18 @@ from vehicles_sim.vehicle import VehicleModel
 
 FORCE_MAGIC = 21196
 """param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces a disarm in the air."""
+MAX_ALT_M = 10_000.0
+"""Highest altitude above home a command may ask for (ArduPilot's fences are far below)."""
+
+
+def as_index(x: float, limit: int = 1 << 24) -> int | None:
+    """`x` as an index in [0, limit) when it is a whole finite number, else None."""
+    return int(x) if math.isfinite(x) and x == int(x) and 0 <= x < limit else None
+
+
+def _position_ok(lat: float, lon: float, alt: float) -> bool:
+    return (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)
+            and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and abs(alt) <= MAX_ALT_M)
 
 
 @dataclass(frozen=True)
@@ -32,27 +48,38 @@ class CommandArgs:
 def flight_command(v: VehicleModel, command: int, args: CommandArgs) -> int | None:
     """Run `command` on the vehicle; the MAV_RESULT, or None if it is not a flight command."""
     p = args.params
+    denied = mavlink.MAV_RESULT_DENIED
     if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-        ok = v.arm() if p[0] == 1 else v.disarm(force=int(p[1]) == FORCE_MAGIC)
+        if p[0] not in (0.0, 1.0):
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        ok = v.arm() if p[0] == 1.0 else v.disarm(force=p[1] == FORCE_MAGIC)
     elif command == mavlink.MAV_CMD_NAV_TAKEOFF:
+        if not (math.isfinite(args.alt) and args.alt <= MAX_ALT_M):
+            return denied
         ok = v.takeoff(args.alt)
     elif command == mavlink.MAV_CMD_DO_SET_MODE:
-        mode = parse_mode(int(p[1]))
-        if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or mode is None:
+        base, custom = as_index(p[0], 1 << 8), as_index(p[1], 1 << 32)
+        if base is None or custom is None:
+            return denied
+        mode = parse_mode(custom)
+        if not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or mode is None:
             return mavlink.MAV_RESULT_UNSUPPORTED
         ok = v.set_mode(mode)
     elif command == mavlink.MAV_CMD_MISSION_START:
-        ok = v.start_mission(int(p[0]))
+        first = as_index(p[0], 1 << 16)
+        ok = first is not None and v.start_mission(first)
     elif command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
         ok = v.set_mode(CopterMode.RTL)
     elif command == mavlink.MAV_CMD_NAV_LAND:
         ok = v.set_mode(CopterMode.LAND)
     elif command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-        ok = v.set_current(int(p[0]))
+        seq = as_index(p[0], 1 << 16)
+        ok = seq is not None and v.set_current(seq)
     elif command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-        ok = v.set_speed(p[1])
+        ok = math.isfinite(p[1]) and v.set_speed(p[1])
     elif command == mavlink.MAV_CMD_DO_REPOSITION:
-        ok = v.reposition(args.lat, args.lon, args.alt)
+        ok = _position_ok(args.lat, args.lon, args.alt) and v.reposition(args.lat, args.lon,
+                                                                          args.alt)
     else:
         return None
-    return mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED
+    return mavlink.MAV_RESULT_ACCEPTED if ok else denied

@@ -4,18 +4,26 @@ An asyncio datagram protocol on one UDP socket. It sends everything to its fixed
 destinations (the offboard port 14540+i and the ground-station port 14550 by default) and to
 every address that has talked to it, so a client answers from wherever it is. Errors from
 ports nobody listens on (ECONNREFUSED) are ignored: a vehicle flies on with no one watching.
+
+Each sender address has a parser of its own, so bytes from one socket (a stray 0xFD starts
+a frame that swallows what follows) cannot eat another client's frames. Messages for
+another system or another component are not for this autopilot. A handler that raises is
+logged and answered with MAV_RESULT_FAILED; the vehicle and the socket go on.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
+import math
+from collections import OrderedDict
 from typing import cast
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicles_sim import telemetry
 from vehicles_sim.clock import SimClock
-from vehicles_sim.commands import CommandArgs, flight_command
+from vehicles_sim.commands import CommandArgs, as_index, flight_command
 from vehicles_sim.faults import Faults, FaultSpec
 from vehicles_sim.mission import DEFAULT_CAPACITY
 from vehicles_sim.mission_transfer import REQUEST_TIMEOUT_S, MissionServer
@@ -27,6 +35,10 @@ Address = tuple[str, int]
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 PEER_TTL_S = 30.0
 """A client that has been silent this long (wall seconds) gets no more messages."""
+MAX_PARSERS = 64
+"""Sender addresses whose partial frames are kept; the least recently heard is dropped."""
+
+log = logging.getLogger(__name__)
 
 ON_DEMAND = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: telemetry.heartbeat,
@@ -60,7 +72,7 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         self.address: Address | None = None
         self._faults = Faults(faults, sysid) if faults else None
         self._mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
-        self._parser = self._new_parser()
+        self._parsers: OrderedDict[Address, mavlink.MAVLink] = OrderedDict()
         self._transport: asyncio.DatagramTransport | None = None
         self._next_heartbeat = 0.0
         self._last_gcs: float | None = None
@@ -116,16 +128,22 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         if self._transport is not None:
             self._transport.sendto(data, addr)
 
-    def _new_parser(self) -> mavlink.MAVLink:
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
+    def _parser(self, addr: Address) -> mavlink.MAVLink:
+        """`addr`'s own parser (a new one for a new sender)."""
+        parser = self._parsers.pop(addr, None)
+        if parser is None:
+            parser = mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            if len(self._parsers) >= MAX_PARSERS:
+                self._parsers.popitem(last=False)
+        self._parsers[addr] = parser
         return parser
 
     def _receive(self, data: bytes, addr: Address) -> None:
         try:
-            messages = self._parser.parse_buffer(data) or []
+            messages = self._parser(addr).parse_buffer(data) or []
         except mavlink.MAVError:
-            self._parser = self._new_parser()
+            del self._parsers[addr]  # only this sender's partial frame is lost
             return
         wall = self.clock.wall()
         self._advance(wall)
@@ -133,10 +151,15 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             if msg.get_type() == "BAD_DATA":
                 continue
             self.peers[addr] = wall
-            target = getattr(msg, "target_system", 0)
-            if target not in (0, self.sysid):
+            if getattr(msg, "target_system", 0) not in (0, self.sysid):
                 continue
-            self._dispatch(msg, wall)
+            if getattr(msg, "target_component", 0) not in (0, COMPONENT_ID):
+                continue
+            try:
+                self._dispatch(msg, wall)
+            except Exception:
+                log.exception("vehicle %d: %s from %s:%d failed", self.sysid, msg.get_type(),
+                              *addr)
         self._flush_events()
 
     def _dispatch(self, msg: mavlink.MAVLink_message, wall: float) -> None:
@@ -177,9 +200,13 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
     def _command(self, msg: mavlink.MAVLink_message, args: CommandArgs) -> None:
         """Every COMMAND_* gets a COMMAND_ACK; an unknown one gets MAV_RESULT_UNSUPPORTED."""
         follow_up: mavlink.MAVLink_message | None = None
-        result = flight_command(self.model, msg.command, args)
-        if result is None:
-            result, follow_up = self._message_command(msg.command, args)
+        try:
+            result = flight_command(self.model, msg.command, args)
+            if result is None:
+                result, follow_up = self._message_command(msg.command, args)
+        except Exception:
+            log.exception("vehicle %d: command %d failed", self.sysid, msg.command)
+            result, follow_up = mavlink.MAV_RESULT_FAILED, None
         self.send(mavlink.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
         if follow_up is not None:
@@ -188,15 +215,20 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
     def _message_command(self, command: int, args: CommandArgs
                          ) -> tuple[int, mavlink.MAVLink_message | None]:
         p = args.params
+        msg_id = as_index(p[0])
+        about_a_message = (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                           mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, mavlink.MAV_CMD_REQUEST_MESSAGE)
+        if command in about_a_message and msg_id is None:
+            return mavlink.MAV_RESULT_DENIED, None
         if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            ok = self.streams.set_interval_us(int(p[0]), p[1])
+            ok = math.isfinite(p[1]) and self.streams.set_interval_us(msg_id, p[1])
             return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED), None
         if command == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
             reply = mavlink.MAVLink_message_interval_message(
-                int(p[0]), self.streams.interval_us(int(p[0])))
+                msg_id, self.streams.interval_us(msg_id))
             return mavlink.MAV_RESULT_ACCEPTED, reply
         if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            reply = self._build(int(p[0]))
+            reply = self._build(msg_id)
             result = mavlink.MAV_RESULT_ACCEPTED if reply else mavlink.MAV_RESULT_UNSUPPORTED
             return result, reply
         if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
@@ -254,3 +286,4 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         stale = [addr for addr, seen in self.peers.items() if wall - seen > PEER_TTL_S]
         for addr in stale:
             del self.peers[addr]
+            self._parsers.pop(addr, None)

@@ -32,6 +32,12 @@ ANY_FRAMES = POSITION_FRAMES | {mavlink.MAV_FRAME_MISSION}
 
 DEFAULT_CAPACITY = 1000
 """Items a vehicle stores; a longer upload is refused with MAV_MISSION_NO_SPACE."""
+MAX_HOLD_S = 65_535.0
+"""Longest hold (param1) an item may ask for: ArduPilot keeps it in a uint16 of seconds."""
+MAX_ACCEPT_RADIUS_M = 10_000.0
+"""Largest waypoint acceptance radius (param2); 0 means the vehicle's own WPNAV_RADIUS."""
+MAX_ITEM_ALT_M = 20_000.0
+"""Largest |z| of a positioned item, m (AMSL in the absolute frames)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +87,8 @@ def check_item(item: MissionItem) -> int:
 
     Unknown NAV commands are refused (the vehicle could not fly past them); other commands
     (DO_*, CONDITION_*) are stored and skipped, except DO_CHANGE_SPEED, which is obeyed.
+    Every parameter the vehicle reads must be finite and in range: a NaN or infinite hold or
+    acceptance radius is the answer's INVALID_PARAM, not a vehicle that hangs at a waypoint.
     """
     is_nav = item.command < mavlink.MAV_CMD_NAV_LAST
     if is_nav and item.command not in FLOWN_NAV_COMMANDS:
@@ -93,10 +101,12 @@ def check_item(item: MissionItem) -> int:
             return mavlink.MAV_MISSION_INVALID_PARAM5_X
         if not -180e7 <= item.y <= 180e7:
             return mavlink.MAV_MISSION_INVALID_PARAM6_Y
-        if not math.isfinite(item.z):
+        if not (math.isfinite(item.z) and abs(item.z) <= MAX_ITEM_ALT_M):
             return mavlink.MAV_MISSION_INVALID_PARAM7
-    if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and not item.param1 >= 0.0:
+    if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and not 0.0 <= item.param1 <= MAX_HOLD_S:
         return mavlink.MAV_MISSION_INVALID_PARAM1
+    if item.command == NAV_WAYPOINT and not 0.0 <= item.param2 <= MAX_ACCEPT_RADIUS_M:
+        return mavlink.MAV_MISSION_INVALID_PARAM2
     return mavlink.MAV_MISSION_ACCEPTED
 
 

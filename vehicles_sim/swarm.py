@@ -9,6 +9,7 @@ loop (the CLI).
 from __future__ import annotations
 
 import asyncio
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -32,6 +33,8 @@ LISTEN_BASE_PORT = 14580
 """Vehicle i sends to 14540+i and 14550 and listens on 14580+i, as PX4 SITL does."""
 MAX_SYSID = 250
 """MAVLink system ids are one byte; 251-255 are left to ground stations and companions."""
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -196,10 +199,17 @@ class Swarm:
         period = self.config.tick_s
         loop = asyncio.get_running_loop()
         next_tick = loop.time()
+        failures: dict[int, int] = {}
         while True:
             wall = self.clock.wall()
             for vehicle in self.vehicles:
-                vehicle.tick(wall)
+                try:
+                    vehicle.tick(wall)
+                except Exception:  # one vehicle's fault never stops the others' ticks
+                    count = failures[vehicle.sysid] = failures.get(vehicle.sysid, 0) + 1
+                    if count in (1, 10, 100) or count % 1000 == 0:
+                        log.exception("vehicle %d: tick failed (%d times)", vehicle.sysid,
+                                      count)
             next_tick += period
             delay = next_tick - loop.time()
             if delay < 0:
