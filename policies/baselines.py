@@ -15,6 +15,8 @@ from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import StageTable, execute
 from policies.env.swarm_env import SwarmEnv
 from policies.oracle import greedy, solve
+from policies.pipeline import decode_without_weights
+from policies.search import beam_search
 
 
 class _StatePolicy:
@@ -44,6 +46,25 @@ class GreedyPolicy(_StatePolicy):
 
     def choose(self) -> Assignment:
         return greedy(StageTable.build(self.env.decision)).assignment
+
+
+class DecoderOnlyPolicy(_StatePolicy):
+    """The pipeline decoder with no learned weights (`pipeline.decode_without_weights`): the
+    system model's own look-ahead estimate, arg-maxed move by move."""
+
+    def choose(self) -> Assignment:
+        return decode_without_weights(self.env.decision)
+
+
+class SearchPolicy(_StatePolicy):
+    """The anytime beam search (`policies.search`) with a wall-clock budget per decision."""
+
+    def __init__(self, env: SwarmEnv, budget_s: float = 0.002) -> None:
+        super().__init__(env)
+        self.budget_s = budget_s
+
+    def choose(self) -> Assignment:
+        return beam_search(self.env.decision, self.budget_s).assignment
 
 
 class BestSinglePolicy(_StatePolicy):
@@ -77,6 +98,8 @@ BASELINES = {
     "oracle": OraclePolicy,
     "greedy": GreedyPolicy,
     "best-single": BestSinglePolicy,
+    "decoder-only": DecoderOnlyPolicy,
+    "search": SearchPolicy,
     "leader-only": LeaderOnlyPolicy,
     "random": RandomPolicy,
 }

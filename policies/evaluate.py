@@ -16,6 +16,7 @@ the same states, reads as the share of the achievable improvement a method gets.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +26,13 @@ import numpy as np
 
 from policies.train import EnvSpec
 
-METHODS = ("gdm-maddpg", "maddpg", "maddpg-pp", "greedy", "best-single", "oracle")
+METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "greedy", "best-single",
+           "decoder-only", "search", "search-100x", "oracle")
 """The methods of `swarmctl eval --against all`, in table order."""
+ORACLE_MAX_UAVS = 12
+"""The largest swarm the exact oracle is run for in an evaluation (its dynamic programme
+grows as 2^(N-1): ~30 ms at N = 12, 0.6 s at 16, 12 s and 2 GB at 20, docs/learning.md);
+beyond it `search-100x` is the reference."""
 
 PolicyFactory = Callable[[Any], Any]
 """env -> Policy (baselines read the env's exact state; learned policies ignore it)."""
@@ -49,13 +55,15 @@ class Scores:
     """l_q of the target whose data the task comes from (Fig. 8's x-axis)."""
     utility_none: np.ndarray
     """U of assigning nothing in the same state (the reference of `gap_closed`)."""
+    decision_s: np.ndarray
+    """Wall time of the policy's `act` in that state (one decision of all agents)."""
 
 
 def score_states(factories: Mapping[str, list[PolicyFactory]], spec: EnvSpec, states: int,
                  seed: int) -> dict[str, list[Scores]]:
     """Every policy (one per training seed, for learned methods) on the same held-out states."""
     env = spec.make()
-    rows: dict[str, list[list[tuple[float, float, bool, float, float, float]]]] = {
+    rows: dict[str, list[list[tuple[float, float, bool, float, float, float, float]]]] = {
         name: [[] for _ in makers] for name, makers in factories.items()}
     for k in range(states):
         observations, _ = env.reset(seed=state_seed(seed, k))
@@ -64,9 +72,12 @@ def score_states(factories: Mapping[str, list[PolicyFactory]], spec: EnvSpec, st
         nothing = env.evaluate(env.decode({})).utility
         for name, members in policies.items():
             for i, policy in enumerate(members):
-                out = env.evaluate(env.decode(policy.act(observations)))
+                start = time.perf_counter()
+                actions = policy.act(observations)
+                took = time.perf_counter() - start
+                out = env.evaluate(env.decode(actions))
                 rows[name][i].append(
-                    (out.utility, out.aoi_s, out.completed, out.u3, task_gb, nothing))
+                    (out.utility, out.aoi_s, out.completed, out.u3, task_gb, nothing, took))
     return {name: [Scores(*(np.array(col) for col in zip(*r, strict=True))) for r in runs]
             for name, runs in rows.items()}
 
@@ -84,50 +95,103 @@ def t_975(df: int) -> float:
 class Summary:
     utility: float
     utility_vs_oracle: float
+    """mean(U) / mean(U_oracle); nan where the oracle did not run."""
     ci95: tuple[float, float]
+    """95 % interval of `utility_vs_reference`."""
     aoi_s: float
     completion_rate: float
     energy_variance: float
     seeds: int
     gap_closed: float = float("nan")
-    """(U - U_none) / (U_oracle - U_none), means over the states (see the module docstring)."""
+    """(U - U_none) / (U_ref - U_none), means over the states (see the module docstring)."""
+    utility_vs_reference: float = float("nan")
+    """mean(U) / mean(U_ref), U_ref the reference method's (`summarise`)."""
+    decision_ms_median: float = float("nan")
+    margin_vs_baseline: float = float("nan")
+    """(U - U_base) / (U_ref - U_none), means over the same states: the share of the
+    achievable gain by which this method beats the no-learning baseline."""
+    margin_ci95: tuple[float, float] = (float("nan"), float("nan"))
+    """Its paired 95 % interval (the same bootstrap draws, or Student t over seeds)."""
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready; a value that does not exist (AoI with no task completed) is null."""
+        """JSON-ready; a value that does not exist (AoI with no task completed, the ratio to
+        an oracle that did not run) is null."""
         out = {"utility": self.utility, "utility_vs_oracle": self.utility_vs_oracle,
+               "utility_vs_reference": self.utility_vs_reference,
                "ci95": list(self.ci95), "aoi_s": self.aoi_s,
                "completion_rate": self.completion_rate,
                "energy_variance": self.energy_variance, "seeds": self.seeds,
-               "gap_closed": self.gap_closed}
+               "gap_closed": self.gap_closed, "decision_ms_median": self.decision_ms_median}
+        if not np.isnan(self.margin_vs_baseline):
+            out["margin_vs_decoder_only"] = self.margin_vs_baseline
+            out["margin_ci95"] = list(self.margin_ci95)
         return {k: None if isinstance(v, float) and np.isnan(v) else v for k, v in out.items()}
 
 
-def summarise(results: Mapping[str, list[Scores]], seed: int = 0,
-              resamples: int = 2000) -> dict[str, Summary]:
-    """Means, fraction of the oracle and its 95 % interval for each method."""
-    oracle = results["oracle"][0].utility
-    oracle_mean = float(oracle.mean())
-    none_mean = float(results["oracle"][0].utility_none.mean())
-    idx = np.random.default_rng(seed).integers(0, len(oracle), size=(resamples, len(oracle)))
+def summarise(results: Mapping[str, list[Scores]], seed: int = 0, resamples: int = 2000,
+              reference: str = "oracle", baseline: str | None = None) -> dict[str, Summary]:
+    """Means, fraction of the reference's utility and its 95 % interval for each method;
+    with a `baseline` (a method without learning), each other method's margin over it.
+
+    Intervals: Student t over training seeds where a method has several, else a bootstrap
+    over the states whose draws are shared by every method, so differences are paired."""
+    ref = results[reference][0].utility
+    ref_mean = float(ref.mean())
+    none_mean = float(results[reference][0].utility_none.mean())
+    oracle_mean = float(results["oracle"][0].utility.mean()) if "oracle" in results else np.nan
+    idx = np.random.default_rng(seed).integers(0, len(ref), size=(resamples, len(ref)))
+    boot_ref = ref[idx].mean(1)
+
+    def ratios(runs: list[Scores]) -> np.ndarray:
+        return np.array([r.utility.mean() / ref_mean for r in runs])
+
+    def t_interval(values: np.ndarray) -> tuple[float, float]:
+        half = t_975(len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
+        return float(values.mean() - half), float(values.mean() + half)
+
+    def quantiles(boot: np.ndarray) -> tuple[float, float]:
+        return float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))
+
+    def interval(runs: list[Scores]) -> tuple[float, float]:
+        if len(runs) > 1:
+            return t_interval(ratios(runs))
+        return quantiles(runs[0].utility[idx].mean(1) / boot_ref)
+
+    # Margins are in shares of the achievable gain, (U - U_base) / (U_ref - U_none): positive
+    # means better whatever the sign of U (mean U is negative in large swarms, where a ratio
+    # of means reads the wrong way round).
+    span = ref_mean - none_mean
+    boot_span = boot_ref - results[reference][0].utility_none[idx].mean(1)
+
+    def margin_of(runs: list[Scores], base: list[Scores]) -> tuple[float, tuple[float, float]]:
+        base_mean = np.mean([b.utility.mean() for b in base])
+        per_run = np.array([(r.utility.mean() - base_mean) / span for r in runs])
+        if len(runs) > 1:
+            return float(per_run.mean()), t_interval(per_run)
+        boot_base = np.mean([b.utility[idx].mean(1) for b in base], axis=0)
+        return float(per_run[0]), quantiles((runs[0].utility[idx].mean(1) - boot_base)
+                                            / boot_span)
+
     out = {}
     for name, runs in results.items():
-        ratios = np.array([r.utility.mean() / oracle_mean for r in runs])
-        if len(runs) > 1:
-            half = t_975(len(runs) - 1) * ratios.std(ddof=1) / np.sqrt(len(runs))
-            ci = (float(ratios.mean() - half), float(ratios.mean() + half))
-        else:
-            boot = runs[0].utility[idx].mean(1) / oracle[idx].mean(1)
-            ci = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+        margin, margin_ci = np.nan, (np.nan, np.nan)
+        if baseline is not None and baseline in results and name != baseline:
+            margin, margin_ci = margin_of(runs, results[baseline])
         out[name] = Summary(
             utility=float(np.mean([r.utility.mean() for r in runs])),
-            utility_vs_oracle=float(ratios.mean()), ci95=ci,
+            utility_vs_oracle=float(np.mean([r.utility.mean() / oracle_mean for r in runs])),
+            ci95=interval(runs),
             aoi_s=float(np.mean([r.aoi_s[r.completed].mean() if r.completed.any() else np.nan
                                  for r in runs])),
             completion_rate=float(np.mean([r.completed.mean() for r in runs])),
             energy_variance=float(np.mean([r.energy_variance.mean() for r in runs])),
             seeds=len(runs),
-            gap_closed=float(np.mean([(r.utility.mean() - none_mean) / (oracle_mean - none_mean)
-                                      for r in runs])))
+            gap_closed=float(np.mean([(r.utility.mean() - none_mean) / (ref_mean - none_mean)
+                                      for r in runs])),
+            utility_vs_reference=float(ratios(runs).mean()),
+            decision_ms_median=float(1e3 * np.median(np.concatenate(
+                [r.decision_s for r in runs]))),
+            margin_vs_baseline=margin, margin_ci95=margin_ci)
     return out
 
 
@@ -138,7 +202,7 @@ def by_task_size(results: Mapping[str, list[Scores]], bins: int = 4
     Bins are quantiles of the sizes seen; a planned route has few distinct sizes, so bins
     that would be empty are dropped rather than averaged over nothing.
     """
-    sizes = results["oracle"][0].task_gb
+    sizes = next(iter(results.values()))[0].task_gb  # the same states for every method
     edges = np.quantile(sizes, np.linspace(0, 1, bins + 1))
     which = np.clip(np.searchsorted(edges, sizes, side="right") - 1, 0, bins - 1)
     kept = [b for b in range(bins) if np.any(which == b)]

@@ -46,6 +46,14 @@ def context_dim(n_uavs: int, n_actions: int) -> int:
     return 4 + 2 * n_uavs + (3 + LOOKAHEAD_ROWS) * n_actions
 
 
+def estimate_columns(n_uavs: int, n_actions: int, estimate: int) -> slice:
+    """Where `LookAhead` estimate 0 or 1 of every cut sits in a `step_features` row: after
+    the step context, the holder and used one-hots, the value, mask and end-total rows and
+    the four fixed look-ahead rows."""
+    start = 4 + 2 * n_uavs + (3 + LOOKAHEAD_ROWS - 2 + estimate) * n_actions
+    return slice(start, start + n_actions)
+
+
 @dataclass(frozen=True)
 class LookAhead:
     """What a decision's moves can lead to, computed once per decision.
@@ -198,10 +206,25 @@ def relabelled_feature_columns(order: np.ndarray, n_actions: int) -> np.ndarray:
                            np.broadcast_to(rest, (*lead, len(rest)))], axis=-1)
 
 
-def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`step_features` plus every move's stage value, (2, L+1, N) in both channels of
-    `StageTerms.value` (what `advance` adds to the prefix)."""
+@dataclass(frozen=True)
+class Moves:
+    """Every move open to the holder at one step, grid-indexed [b, v]: end the stage at b
+    and hand to v (v = the leader: send the result home)."""
+
+    mask: np.ndarray
+    """(L+1, N) bool: the move is a stage under C3-C7 and v may run next."""
+    both: np.ndarray
+    """(2, L+1, N): the stage's value in both channels of `StageTerms.value`."""
+    value: np.ndarray
+    """(L+1, N): the value in the channel U ends in at b (channel 1 at L); 0 where masked."""
+    end_total: np.ndarray
+    """(L+1,): U, exactly, if the holder ends the pipeline at b and sends the result home."""
+
+
+def moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray) -> Moves:
+    """The `Moves` of one step (`ahead`: the decision's `lookahead`; `const`:
+    `terminal_constants`). From the leader at cut 0, (b = 0, v = leader) is "assign
+    nothing", worth `const[0]`."""
     n, n_blocks = state.n_uavs, state.n_blocks
     n_cuts = n_blocks + 1
     at_start = step.holder == LEADER and step.start == 0
@@ -227,6 +250,18 @@ def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
     end_total = so_far + value[:, LEADER] + const
     if at_start:  # the "assign nothing" move
         mask[0, LEADER], value[0, LEADER], end_total[0] = True, 0.0, const[0]
+    return Moves(mask, both, value, end_total)
+
+
+def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`step_features` plus every move's stage value, (2, L+1, N) in both channels of
+    `StageTerms.value` (what `advance` adds to the prefix)."""
+    n, n_blocks = state.n_uavs, state.n_blocks
+    n_cuts = n_blocks + 1
+    grid = moves(state, step, ahead, const)
+    mask, value, end_total = grid.mask, grid.value, grid.end_total
+    prefix = np.asarray(step.prefix)
     shared = 4 + 2 * n
     rows = np.zeros((n, context_dim(n, n_cuts)))
     rows[:, :4] = (step.start / n_blocks, len(step.used) / n, prefix[0] / VALUE_SCALE,
@@ -237,26 +272,25 @@ def _moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
     rows[:, shared + n_cuts: shared + 2 * n_cuts] = mask.T
     rows[LEADER, shared + 2 * n_cuts: shared + 3 * n_cuts] = np.where(
         mask[:, LEADER], end_total, 0.0) / VALUE_SCALE
-    fixed_end = shared + 3 * n_cuts + ahead.rows.shape[1]
+    fixed_end = estimate_columns(n, n_cuts, 0).start
     rows[:, shared + 3 * n_cuts: fixed_end] = ahead.rows
-    estimates = _estimates(step, ahead, both, end_total, mask, const)
-    rows[:, fixed_end:] = estimates.transpose(1, 0, 2).reshape(n, -1)
-    return rows.astype(np.float32), mask.T.copy(), both
+    estimates = estimate_totals(step, ahead, grid, const)
+    rows[:, fixed_end:] = estimates.transpose(1, 0, 2).reshape(n, -1) / VALUE_SCALE
+    return rows.astype(np.float32), mask.T.copy(), grid.both
 
 
-def _estimates(step: Step, ahead: LookAhead, both: np.ndarray, end_total: np.ndarray,
-               mask: np.ndarray, const: np.ndarray) -> np.ndarray:
+def estimate_totals(step: Step, ahead: LookAhead, grid: Moves, const: np.ndarray
+                    ) -> np.ndarray:
     """(estimate, N, L+1): U at the end of the pipeline, by each `LookAhead.to_go` estimate,
     if the holder hands to v at cut b. A v with no stage of its own to run ends the pipeline
     at b, as `decode` does, so it reads as ending there; so does the leader's row (the
-    leader runs no stage after the first). Zero where the move is masked; scaled as the
-    stage values."""
+    leader runs no stage after the first). Zero where the move is masked."""
     prefix = np.asarray(step.prefix)
-    handed = prefix[:, None, None] + both.transpose(0, 2, 1)  # [channel, v, b]
+    handed = prefix[:, None, None] + grid.both.transpose(0, 2, 1)  # [channel, v, b]
     total = np.max(handed[None] + ahead.to_go, axis=1)
-    ended = np.where(mask[:, LEADER], end_total, prefix[0] + const[step.start])
+    ended = np.where(grid.mask[:, LEADER], grid.end_total, prefix[0] + const[step.start])
     total = np.where(np.isfinite(total), total, ended)
-    return np.where(mask.T, total, 0.0) / VALUE_SCALE
+    return np.where(grid.mask.T, total, 0.0)
 
 
 def terminal_constants(state: DecisionState) -> np.ndarray:
@@ -325,3 +359,12 @@ def decode(state: DecisionState, score: Scorer) -> Assignment:
             break
         step = advance(step, end, nxt, value[:, end, nxt])
     return Assignment(tuple(uavs), tuple(ends))
+
+
+def decode_without_weights(state: DecisionState) -> Assignment:
+    """The pipeline decoder with nothing learned: every move is the arg-max of its
+    `LookAhead` estimate 1 (the relaxed chain), read from the features a policy reads. What
+    a learned actor adds is measured against this (`decoder-only` in `swarmctl eval`)."""
+    n, n_cuts = state.n_uavs, state.n_blocks + 1
+    columns = estimate_columns(n, n_cuts, 1)
+    return decode(state, lambda features, mask: features[:, columns])

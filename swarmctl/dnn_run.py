@@ -26,8 +26,9 @@ from swarmctl.route import Route
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
-and DNN), else the greedy baseline; the report names the one used."""
-FALLBACK_POLICY = "greedy"
+and DNN), else the pipeline decoder with no learned weights; the terminal and the report say
+which, and why when it is not a learned one."""
+FALLBACK_POLICY = "decoder-only"
 BUS_FILE = "bus.json"
 
 
@@ -52,18 +53,32 @@ def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:
     return None
 
 
-def make_policy(name: str, env: Any) -> tuple[Any, str]:
-    """(policy, its name): a baseline by name (it reads the env's exact state), `auto`, or a
-    checkpoint, refused with a clear message when it was trained for another swarm."""
+@dataclass(frozen=True)
+class PolicyChoice:
+    policy: Any
+    name: str
+    not_learned: str | None = None
+    """Why the run decides without a learned policy; None when it uses one."""
+
+
+def make_policy(name: str, env: Any) -> PolicyChoice:
+    """A baseline by name (it reads the env's exact state), `auto`, or a checkpoint, refused
+    with a clear message when it was trained for another swarm."""
     from policies.baselines import BASELINES
     from policies.checkpoint import load_policy, read_policy_meta
 
     n_uavs = env.config.system.n_uavs
     (model, input_size), = env.config.models
     if name == DEFAULT_POLICY:
-        name = shipped_policy_for(n_uavs, model, input_size) or FALLBACK_POLICY
+        shipped = shipped_policy_for(n_uavs, model, input_size)
+        if shipped is None:
+            return PolicyChoice(BASELINES[FALLBACK_POLICY](env), FALLBACK_POLICY,
+                                f"no shipped learned policy for N={n_uavs}, {model}@{input_size}"
+                                f" ({shipped_swarms()}); --policy auto decides with "
+                                f"{FALLBACK_POLICY}, the pipeline decoder without weights")
+        name = shipped
     if name in BASELINES:
-        return BASELINES[name](env), name
+        return PolicyChoice(BASELINES[name](env), name, f"--policy {name} is a baseline")
     try:
         meta = read_policy_meta(name)
     except FileNotFoundError as exc:
@@ -72,7 +87,18 @@ def make_policy(name: str, env: Any) -> tuple[Any, str]:
     if trained != (n_uavs, model, input_size):
         raise UserError(f"--policy {name}: trained for N={trained[0]}, {trained[1]}@{trained[2]};"
                         f" this mission flies N={n_uavs}, {model}@{input_size}")
-    return load_policy(name, env), name
+    return PolicyChoice(load_policy(name, env), name)
+
+
+def shipped_swarms() -> str:
+    """The swarms the shipped GDM-MADDPG policies were trained for, as one phrase."""
+    from policies.checkpoint import POLICY_META, PRETRAINED_DIR, read_policy_meta
+
+    swarms = sorted({(m.env.get("n_uavs"), m.env.get("model"), m.env.get("input_size"))
+                     for m in (read_policy_meta(p.parent.name)
+                               for p in PRETRAINED_DIR.glob(f"*/{POLICY_META}"))
+                     if m.algo == "gdm-maddpg"})
+    return "shipped: " + ", ".join(f"N={n} {m}@{s}" for n, m, s in swarms)
 
 
 @dataclass(frozen=True)
@@ -94,6 +120,8 @@ class DnnRun:
         self._stack = ExitStack()
         self.stage: DnnStage | None = None
         self.hub = ""
+        self.not_learned: str | None = None
+        """Why the run decides without a learned policy, once entered (None: it uses one)."""
 
     def __enter__(self) -> DnnRun:
         from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
@@ -117,7 +145,8 @@ class DnnRun:
         self._stack.callback(session.close)
         stream = TaskStream(self.route, m.swarm.vehicles, m.speed_mps, spec.model,
                             spec.input_size)
-        policy, self.policy_name = make_policy(o.policy, stream.env)
+        choice = make_policy(o.policy, stream.env)
+        policy, self.policy_name, self.not_learned = choice.policy, choice.name, choice.not_learned
         slot = PolicySlot(BUILTIN_VERSION, policy)
         agent = PolicyAgent(session, spec.run, 0, slot, key, *spec.shapes,
                             build=functools.partial(policy_from_weights, env=stream.env))
@@ -127,7 +156,8 @@ class DnnRun:
                                    router=o.connect is not None)
             self._stack.callback(fleet.close)
         stage = DnnStage(session, spec, stream, slot, tasks_per_target=m.bus.tasks_per_target,
-                         policy_name=self.policy_name, notify=self.notify)
+                         policy_name=self.policy_name, not_learned=choice.not_learned,
+                         notify=self.notify)
         stage.resend_policy = lambda: agent.accepted
         self._stack.callback(stage.close)  # before the fleet: its tokens' goodbyes are no news
         self.stage = stage

@@ -95,6 +95,8 @@ class DnnStage:
     tasks_per_target: int = 2
     task_timeout_s: float = 60.0
     policy_name: str = "greedy"
+    not_learned: str | None = None
+    """Why the run decides without a learned policy (None: it uses one), for the report."""
     notify: Notify = field(default=lambda line: None)
     runs: list[TaskRun] = field(default_factory=list)
     events: list[VehicleEvent] = field(default_factory=list)
@@ -259,6 +261,8 @@ class DnnStage:
             "run": self.spec.run,
             "model": f"{self.spec.model}@{self.spec.input_size}",
             "policy": self.policy_name,
+            "learned_policy": self.not_learned is None,
+            "not_learned_reason": self.not_learned,
             "tasks": len(self.runs),
             "completed": len(done),
             "reassigned": sum(r.reassigned > 0 for r in self.runs),

@@ -1,5 +1,6 @@
 """Which policy `swarmctl run` decides with: the shipped GDM-MADDPG trained for the swarm's N
-and DNN, greedy otherwise, and a checkpoint for another swarm refused with both shapes."""
+and DNN, the decoder without weights otherwise (saying why), and a checkpoint for another
+swarm refused with both shapes."""
 
 from __future__ import annotations
 
@@ -18,8 +19,9 @@ def env_for(n_uavs: int, model: str, size: int) -> SwarmEnv:
 
 
 def test_auto_takes_the_paper_policy_for_the_paper_swarm() -> None:
-    policy, name = make_policy("auto", env_for(9, "yolov5s", 640))
-    assert name == "gdm-maddpg"
+    choice = make_policy("auto", env_for(9, "yolov5s", 640))
+    policy = choice.policy
+    assert (choice.name, choice.not_learned) == ("gdm-maddpg", None)
     env = env_for(9, "yolov5s", 640)
     obs, _ = env.reset(seed=3)
     actions = policy.act(obs)
@@ -27,8 +29,17 @@ def test_auto_takes_the_paper_policy_for_the_paper_swarm() -> None:
     assert all(0 <= int(a) <= env.action_space(agent).n - 1 for agent, a in actions.items())
 
 
-def test_auto_falls_back_to_greedy_when_nothing_was_trained_for_the_swarm() -> None:
-    assert make_policy("auto", env_for(3, "alexnet", 224))[1] == "greedy"
+def test_auto_says_why_it_decides_without_weights_when_nothing_was_trained_for_the_swarm(
+        ) -> None:
+    choice = make_policy("auto", env_for(3, "alexnet", 224))
+    assert choice.name == "decoder-only"
+    assert choice.not_learned is not None
+    assert "N=3, alexnet@224" in choice.not_learned and "N=9 yolov5s@640" in choice.not_learned
+
+
+def test_a_baseline_asked_for_by_name_is_reported_as_not_learned() -> None:
+    assert make_policy("greedy", env_for(9, "yolov5s", 640)).not_learned == (
+        "--policy greedy is a baseline")
 
 
 def test_a_checkpoint_for_another_swarm_is_refused_naming_both() -> None:

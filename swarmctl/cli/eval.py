@@ -7,12 +7,18 @@ from pathlib import Path
 from typing import Any
 
 import click
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 from swarmctl.errors import UserError
 
-LEARNED = ("gdm-maddpg", "maddpg", "maddpg-pp")
+LEARNED = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp")
+SEARCHES = ("search", "search-100x")
+METHOD_NAMES = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "greedy", "best-single",
+                "decoder-only", "search", "search-100x", "oracle")
+"""`policies.evaluate.METHODS`, restated for the help text without importing torch."""
+DEFAULT_SEARCH_S = 0.002
 
 
 def policy_dirs(name: str | Path) -> list[Path]:
@@ -35,30 +41,66 @@ def learned_factory(directory: Path) -> Any:
     return policy.bound
 
 
+def parse_model(text: str) -> tuple[str, int]:
+    """`NAME[@SIZE]` -> (name, input size); without a size, the first profiled one."""
+    from policies.profile import PROFILE_DIR
+
+    name, _, size = text.partition("@")
+    sizes = sorted(int(f.stem.rsplit("-", 1)[1]) for f in PROFILE_DIR.glob(f"{name}-*.json"))
+    if not sizes:
+        known = sorted({f.stem.rsplit("-", 1)[0] for f in PROFILE_DIR.glob("*.json")})
+        raise UserError(f"--model {text}: no profile for {name!r}; known: {', '.join(known)}")
+    if not size:
+        return name, 640 if 640 in sizes else sizes[0]
+    if not size.isdigit() or int(size) not in sizes:
+        raise UserError(f"--model {text}: {name} is profiled at input sizes "
+                        f"{', '.join(map(str, sizes))}")
+    return name, int(size)
+
+
 @click.command("eval")
 @click.option("--policy", "policy", default="default", show_default=True,
               help="GDM-MADDPG policy: a training --out directory, or 'default' (shipped).")
+@click.option("--rl-policy", "rl_policy", default="gdm-maddpg-rl", show_default=True,
+              help="GDM-MADDPG trained by pure RL (no expert): directory or the shipped one.")
 @click.option("--maddpg", "maddpg", default="maddpg", show_default=True,
               help="MADDPG (MLP actor) policy directory, or the shipped one.")
 @click.option("--maddpg-pp", "maddpg_pp", default="maddpg-pp", show_default=True,
               help="MADDPG with path planning: policy directory, or the shipped one.")
 @click.option("--against", default="all", show_default=True,
-              help="'all' or a comma list of: gdm-maddpg, maddpg, maddpg-pp, greedy, best-single "
-                   "(the oracle is always included).")
+              help=f"'all' or a comma list of: {', '.join(METHOD_NAMES)} (the reference is "
+                   "always included: the oracle up to N = 12, else search-100x).")
+@click.option("--uavs", type=click.IntRange(2, 64), default=None,
+              help="Swarm size N of the states. [default: the GDM-MADDPG policy's]")
+@click.option("--model", "model_name", default=None, metavar="NAME[@SIZE]",
+              help="DNN of the tasks, e.g. yolov5s@640, alexnet. [default: the policy's]")
+@click.option("--search-ms", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Budget per decision of `search` (search-100x: 100x it). [default: the "
+                   "GDM-MADDPG policy's median decision time in this run, else 2 ms]")
 @click.option("--mission", type=click.Path(path_type=Path), default=None,
               help="Draw states from this mission's planned route instead of random routes.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--states", type=click.IntRange(2), default=200, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
-def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Path | None,
-             seed: int, states: int, as_json: bool, out: Path) -> None:
-    """Mean utility as a fraction of the oracle's, AoI, completion rate, energy variance."""
+def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, against: str,
+             uavs: int | None, model_name: str | None, search_ms: float | None,
+             mission: Path | None, seed: int, states: int, as_json: bool, out: Path) -> None:
+    """Every method on the same held-out states: mean utility as a fraction of the
+    reference's, its interval, AoI, completion rate, energy variance, decision time, and the
+    margin of each method over the decoder without learned weights."""
     from dataclasses import replace
 
-    from policies.baselines import BASELINES
     from policies.checkpoint import read_policy_meta
-    from policies.evaluate import METHODS, plot_curves, plot_task_size, score_states, summarise
+    from policies.evaluate import (
+        METHODS,
+        ORACLE_MAX_UAVS,
+        plot_curves,
+        plot_task_size,
+        score_states,
+        summarise,
+    )
+    from policies.torch_state import torch_settings
     from policies.train import EnvSpec
 
     wanted = list(METHODS) if against == "all" else [m.strip() for m in against.split(",")]
@@ -66,41 +108,63 @@ def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Pa
     if unknown:
         raise UserError(f"--against: unknown method(s) {', '.join(unknown)}; "
                         f"known: {', '.join(METHODS)}")
-    wanted = [m for m in METHODS if m in wanted or m == "oracle"]
-    sources = {"gdm-maddpg": policy, "maddpg": maddpg, "maddpg-pp": maddpg_pp}
-    dirs = {m: policy_dirs(sources[m]) for m in wanted if m in LEARNED}
+    sources = {"gdm-maddpg": policy, "gdm-maddpg-rl": rl_policy, "maddpg": maddpg,
+               "maddpg-pp": maddpg_pp}
+    dirs = {m: policy_dirs(sources[m]) for m in METHODS if m in wanted and m in LEARNED}
     first = next(iter(dirs.values()), None)
     try:
         spec = EnvSpec.from_dict(read_policy_meta(first[0]).env) if first else EnvSpec()
     except (FileNotFoundError, KeyError, ValueError) as exc:
         raise UserError(f"{first[0] if first else ''}: unreadable policy.json ({exc})") from None
     spec = replace(spec, route=None)
+    if uavs is not None:
+        spec = replace(spec, n_uavs=uavs)
+    if model_name is not None:
+        name, size = parse_model(model_name)
+        spec = replace(spec, model=name, input_size=size)
     if mission is not None:
         from swarmctl.cli.train import planned_route
 
         n_uavs, route = planned_route(mission)
         spec = replace(spec, n_uavs=n_uavs, route=route)
+    reference = "oracle" if spec.n_uavs <= ORACLE_MAX_UAVS else "search-100x"
+    unavailable: dict[str, str] = {}
+    if spec.n_uavs > ORACLE_MAX_UAVS and "oracle" in wanted:
+        unavailable["oracle"] = (f"N = {spec.n_uavs} is beyond the exact oracle's reach "
+                                 f"(run up to N = {ORACLE_MAX_UAVS})")
     experts: dict[str, str] = {}
-    for name, ds in dirs.items():
+    for name, ds in list(dirs.items()):
         for d in ds:
             meta = read_policy_meta(d)
             experts[name] = experts.get(name, meta.config.expert)
             if meta.config.expert != experts[name]:
                 raise UserError(f"{name}: its seeds were trained with different --expert "
                                 f"settings; evaluate them apart")
-            if len(meta.agents) != spec.n_uavs or meta.env.get("model") != spec.model:
-                raise UserError(f"{name} policy {d} was trained for N={len(meta.agents)}, "
-                                f"{meta.env.get('model')}; this evaluation is N={spec.n_uavs}, "
-                                f"{spec.model}")
-    factories = {m: ([learned_factory(d) for d in dirs[m]] if m in LEARNED else [BASELINES[m]])
-                 for m in wanted}
-    results = score_states(factories, spec, states, seed)
-    summary = summarise(results, seed)
+            trained = (len(meta.agents), meta.env.get("model"), meta.env.get("input_size"))
+            if trained != (spec.n_uavs, spec.model, spec.input_size):
+                why = (f"{name} policy {d} was trained for N={trained[0]}, {trained[1]}@"
+                       f"{trained[2]}; this evaluation is N={spec.n_uavs}, "
+                       f"{spec.model}@{spec.input_size}")
+                if against != "all":
+                    raise UserError(why)
+                unavailable[name] = why
+                experts.pop(name)
+                del dirs[name]
+                break
+    wanted = [m for m in METHODS
+              if (m in wanted or m == reference) and m not in unavailable]
+    results, budget_s = _score(wanted, dirs, spec, states, seed, search_ms, torch_settings,
+                               score_states)
+    summary = summarise(results, seed, reference=reference,
+                        baseline="decoder-only" if "decoder-only" in results else None)
     report = {"states": states, "seed": seed, "n_uavs": spec.n_uavs,
               "model": f"{spec.model}-{spec.input_size}",
               "routes": "planned" if mission is not None else "random",
+              "reference": reference,
+              "search_budget_ms": None if budget_s is None else 1e3 * budget_s,
               "methods": {m: {**s.to_dict(), **({"expert": experts[m]} if m in experts else {})}
-                          for m, s in summary.items()}}
+                          for m, s in summary.items()},
+              "unavailable": unavailable}
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / "eval.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -114,20 +178,67 @@ def eval_cmd(policy: str, maddpg: str, maddpg_pp: str, against: str, mission: Pa
     if as_json:
         click.echo(json.dumps(report, indent=1))
         return
-    table = Table(title=f"{states} held-out states, N = {spec.n_uavs}, {report['model']}, "
-                        f"{report['routes']} routes, seed {seed}")
-    for col in ("method", "expert", "utility", "vs oracle", "95% CI", "gap closed", "AoI s",
-                "completion", "energy var", "seeds"):
+    _print_table(report, summary, experts, out)
+
+
+def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: int, seed: int,
+           search_ms: float | None, torch_settings: Any, score_states: Any
+           ) -> tuple[dict[str, Any], float | None]:
+    """Every wanted method's scores on one thread; the searches last, since their budget is
+    the GDM-MADDPG policy's measured decision time unless `search_ms` gives it."""
+    import numpy as np
+
+    from policies.baselines import BASELINES, SearchPolicy
+
+    first = {m: ([learned_factory(d) for d in dirs[m]] if m in LEARNED else [BASELINES[m]])
+             for m in wanted if m not in SEARCHES}
+    with torch_settings(threads=1):  # decisions are timed on one CPU thread
+        results = score_states(first, spec, states, seed)
+        searches = [m for m in wanted if m in SEARCHES]
+        if not searches:
+            return results, None
+        if search_ms is not None:
+            budget_s = search_ms / 1e3
+        elif "gdm-maddpg" in results:
+            budget_s = float(np.median(np.concatenate(
+                [r.decision_s for r in results["gdm-maddpg"]])))
+        else:
+            budget_s = DEFAULT_SEARCH_S
+        factor = {"search": 1.0, "search-100x": 100.0}
+        results.update(score_states(
+            {m: [lambda env, b=factor[m] * budget_s: SearchPolicy(env, b)] for m in searches},
+            spec, states, seed))
+    from policies.evaluate import METHODS
+
+    return {m: results[m] for m in METHODS if m in results}, budget_s
+
+
+def _print_table(report: dict[str, Any], summary: dict[str, Any], experts: dict[str, str],
+                 out: Path) -> None:
+    ref = report["reference"]
+    table = Table(title=f"{report['states']} held-out states, N = {report['n_uavs']}, "
+                        f"{report['model']}, {report['routes']} routes, seed {report['seed']}; "
+                        f"reference {ref}")
+    for col in ("method", "expert", "utility", f"vs {ref}", "95% CI", "vs decoder-only",
+                "gap closed", "AoI s", "completion", "decide ms", "seeds"):
         table.add_column(col, justify="left" if col == "method" else "right")
     for m, s in summary.items():
+        margin = ("-" if np.isnan(s.margin_vs_baseline) else
+                  f"{100 * s.margin_vs_baseline:+.1f} ({100 * s.margin_ci95[0]:+.1f}, "
+                  f"{100 * s.margin_ci95[1]:+.1f})")
         table.add_row(m, experts.get(m, "-"), f"{s.utility:.4f}",
-                      f"{100 * s.utility_vs_oracle:.1f} %",
-                      f"{100 * s.ci95[0]:.1f}-{100 * s.ci95[1]:.1f} %",
+                      f"{100 * s.utility_vs_reference:.1f} %",
+                      f"{100 * s.ci95[0]:.1f}-{100 * s.ci95[1]:.1f} %", margin,
                       f"{100 * s.gap_closed:.1f} %", f"{s.aoi_s:.4f}",
-                      f"{100 * s.completion_rate:.1f} %", f"{s.energy_variance:.2e}",
+                      f"{100 * s.completion_rate:.1f} %", f"{s.decision_ms_median:.2f}",
                       str(s.seeds))
-    console = Console(width=max(Console().width, 132))
+    console = Console(width=max(Console().width, 150))
     console.print(table)
+    if report["search_budget_ms"] is not None:
+        console.print(f"search: {report['search_budget_ms']:.2f} ms a decision, search-100x: "
+                      f"100x that", highlight=False)
+    for m, why in report["unavailable"].items():
+        console.print(f"[yellow]{m} not evaluated[/]: {why}", highlight=False)
     console.print(f"wrote {out / 'eval.json'} and plots in {out}", highlight=False)
 
 

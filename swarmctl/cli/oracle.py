@@ -67,6 +67,32 @@ def oracle_timing(n_decisions: int) -> list[dict[str, Any]]:
     return rows
 
 
+def oracle_growth(sizes: list[int], n_decisions: int) -> list[dict[str, Any]]:
+    """The exact DP against N on YOLOv5s-640: wall time of table build + `solve`, and the
+    size of its value table, (2, L+1, 2^(N-1)+1, N) float64, which is what ends it first."""
+    import numpy as np
+
+    from policies.env import StageTable
+    from policies.evaluate import state_seed
+    from policies.oracle import solve
+
+    rows = []
+    for n in sizes:
+        env = _env(n, ("yolov5s", 640))
+        times = []
+        for k in range(n_decisions):
+            env.reset(seed=state_seed(5, k))
+            start = time.perf_counter()
+            solve(StageTable.build(env.decision))
+            times.append(time.perf_counter() - start)
+        n_blocks = env.n_actions - 1
+        rows.append({"n_uavs": n, "blocks": n_blocks, "decisions": n_decisions,
+                     "median_ms": 1e3 * float(np.median(times)),
+                     "max_ms": 1e3 * float(np.max(times)),
+                     "table_mb": 2 * (n_blocks + 1) * ((1 << (n - 1)) + 1) * n * 8 / 1e6})
+    return rows
+
+
 def baselines_vs_oracle(n_states: int) -> list[dict[str, Any]]:
     """Each baseline's decision on the same seeded states, scored exactly."""
     import numpy as np
@@ -141,23 +167,36 @@ def env_speed(n_steps: int) -> dict[str, Any]:
     help="Decisions timed per swarm size and model.",
 )
 @click.option("--steps", type=int, default=5000, show_default=True, help="Environment steps timed.")
+@click.option("--growth", default="", metavar="N,N,...",
+              help="Also time the exact DP at these swarm sizes (YOLOv5s-640), --timing "
+                   "decisions each, e.g. 4,8,12,16,18,20 (20 needs ~2 GB and ~12 s a decision).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def oracle(states: int, timing: int, steps: int, as_json: bool) -> None:
+def oracle(states: int, timing: int, steps: int, growth: str, as_json: bool) -> None:
     """Oracle time per decision, baselines against the oracle, environment steps per second."""
     for name, value in (("--states", states), ("--timing", timing), ("--steps", steps)):
         if value < 1:
             raise UserError(f"{name} must be at least 1, got {value}")
+    try:
+        sizes = [int(x) for x in growth.split(",") if x.strip()]
+    except ValueError:
+        raise UserError(f"--growth {growth}: a comma list of swarm sizes") from None
+    if any(not 2 <= n <= 24 for n in sizes):
+        raise UserError(f"--growth {growth}: sizes from 2 to 24")
     result = {
         "oracle_timing": oracle_timing(timing),
         "baselines": baselines_vs_oracle(states),
         "env": env_speed(steps),
         "states": states,
     }
+    if sizes:
+        result["oracle_growth"] = oracle_growth(sizes, timing)
     if as_json:
         click.echo(json.dumps(result, indent=1))
         return
     console = Console()
     console.print(_timing_table(result["oracle_timing"]))
+    if sizes:
+        console.print(_growth_table(result["oracle_growth"]))
     console.print(_baseline_table(result["baselines"], states))
     e = result["env"]
     console.print(
@@ -181,6 +220,16 @@ def _timing_table(rows: list[dict[str, Any]]) -> Table:
             f"{r['max_ms']:.1f}",
             f"{r['cpu_mean_ms']:.1f}",
         )
+    return table
+
+
+def _growth_table(rows: list[dict[str, Any]]) -> Table:
+    table = Table(title="Exact DP against N (YOLOv5s-640, table build + DP)")
+    for col in ("N", "L", "decisions", "median ms", "max ms", "value table MB"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(str(r["n_uavs"]), str(r["blocks"]), str(r["decisions"]),
+                      f"{r['median_ms']:.1f}", f"{r['max_ms']:.1f}", f"{r['table_mb']:.1f}")
     return table
 
 

@@ -111,8 +111,9 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               "mission's bus.connect).")
 @click.option("--policy", default=None,
               help="Task-assignment policy: auto (the shipped GDM-MADDPG policy trained for "
-              "this N and DNN, else greedy), greedy, oracle, ..., default, or a checkpoint "
-              "directory.  [default: auto]")
+              "this N and DNN, else decoder-only, said on the terminal and in report.json), "
+              "greedy, decoder-only, search, oracle, ..., default, or a checkpoint directory."
+              "  [default: auto]")
 @click.option("--policy-key", type=click.Path(path_type=Path), default=None,
               help="HMAC key file that pushed policies must be signed with.")
 @click.option("--dnn/--no-dnn", default=True, show_default=True,
@@ -150,6 +151,9 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
                              policy=policy or DEFAULT_POLICY, policy_key=policy_key,
                              processes=processes)
             stage = stack.enter_context(DnnRun(mission, route, bus, out))
+            if stage.not_learned:
+                console.print(f"[yellow]not deciding with a learned policy[/]: "
+                              f"{stage.not_learned}", highlight=False)
         if processes:
             opts = stack.enter_context(_vehicle_processes(mission, opts, stage))
         record = asyncio.run(_fly(mission, route, opts, console, stage))
@@ -168,8 +172,10 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         d = report["dnn"]
         wall, aoi = d["latency_wall_mean_s"], d["aoi_model_mean_s"]
         console.print(
-            f"DNN ({d['model']}, policy {d['policy']}): {d['completed']}/{d['tasks']} tasks "
-            f"completed, {d['reassigned']} reassigned, {d['lost']} lost; wall latency mean "
+            f"DNN ({d['model']}, policy {d['policy']}"
+            f"{'' if d['learned_policy'] else ', not learned'}): "
+            f"{d['completed']}/{d['tasks']} tasks completed, {d['reassigned']} reassigned, "
+            f"{d['lost']} lost; wall latency mean "
             f"{'-' if wall is None else f'{wall * 1000:.0f} ms'}, modelled AoI mean "
             f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False)
     console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan (plan.json, "
