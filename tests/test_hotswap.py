@@ -58,6 +58,15 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         refused, _ = pusher.push(tampered, 2, set(range(4)), timeout_s=5, resend_s=0.5)
         assert {v: (a.running, a.reason) for v, a in refused.items()} == {
             v: (1, "bad-signature") for v in range(4)}
+        # Signed, the right shapes, but an architecture no vehicle builds (issue 17, case 5),
+        # or another actor than the weights describe: refused by all, before any swap.
+        other = "diffusion" if arch == "mlp" else "mlp"
+        for declared, reason in (("not-an-actor", "architecture-mismatch"),
+                                 (other, "bad-policy")):
+            refused, _ = pusher.push(sign(PolicyMeta(3, declared, obs, act), weights, KEY), 3,
+                                     set(range(4)), timeout_s=5, resend_s=0.5)
+            assert {v: (a.running, a.reason) for v, a in refused.items()} == {
+                v: (1, reason) for v in range(4)}
         pusher.close()
         session.close()
         asyncio.run(fly("T3"))

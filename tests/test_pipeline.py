@@ -145,13 +145,15 @@ def test_a_pipeline_checkpoint_decides_the_same_from_disk_and_from_the_bus(tmp_p
                                             env.n_actions, made_by="tests"))
     data, kind, obs_shape, act_shape = checkpoint_weights(tmp_path)
     assert (kind, obs_shape, act_shape) == ("mlp", (env.obs_dim,), (env.n_actions,))
-    from_bus = policy_from_weights(data, env)
+    from_bus = policy_from_weights(data, env=env)
     from_disk = load_policy(tmp_path, env)
     for seed in range(5):
         observations, _ = env.reset(seed=seed)
         assert from_bus.act(observations) == from_disk.act(observations)
     with pytest.raises(ValueError, match="decision state"):
         policy_from_weights(data).act(observations)
+    with pytest.raises(ValueError, match="declares a 'diffusion' actor"):
+        policy_from_weights(data, "diffusion")
 
 
 def estimate_columns(n_uavs: int, n_cuts: int, k: int) -> slice:

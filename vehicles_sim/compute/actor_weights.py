@@ -51,15 +51,20 @@ def _metadata(data: bytes) -> dict[str, str]:
     return header.get("__metadata__") or {}
 
 
-def policy_from_weights(data: bytes, env: Any = None) -> Policy:
+def policy_from_weights(data: bytes, architecture: str | None = None, *,
+                        env: Any = None) -> Policy:
     """Rebuild the actor a checkpoint described and load its weights (verified bytes only).
 
-    `env` is the decider's environment (the pipeline decoder reads `env.decision`); a vehicle
-    that only holds the policy passes none."""
+    `architecture` is what the signed message declared: weights that describe another
+    actor are refused. `env` is the decider's environment (the pipeline decoder reads
+    `env.decision`); a vehicle that only holds the policy passes none."""
     text = _metadata(data).get(POLICY_JSON)
     if text is None:
         raise ValueError(f"the weights carry no {POLICY_JSON} metadata")
     meta = PolicyMeta.from_json(text)
+    if architecture is not None and meta.config.actor != architecture:
+        raise ValueError(f"the message declares a {architecture!r} actor, its weights "
+                         f"describe a {meta.config.actor!r} one")
     actor = build_actor(meta)
     actor.load_state_dict(load(data))
     return ActorPolicy(actor, meta.agents, meta.config.decoder, env)

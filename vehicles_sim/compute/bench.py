@@ -299,8 +299,8 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
     (obs_shape, act_shape) = spec.shapes
     built: dict[int, Any] = {}
 
-    def build(weights: bytes) -> Any:
-        policy = policy_from_weights(weights)
+    def build(weights: bytes, architecture: str) -> Any:
+        policy = policy_from_weights(weights, architecture)
         built[len(built) + 1] = policy
         return policy
 

@@ -14,10 +14,11 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import Any, get_args
 
 import zenoh
 
+from policies.actors import ActorKind
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.policy_msg import (
@@ -34,6 +35,9 @@ log = logging.getLogger(__name__)
 NO_KEY = "no-key"
 """Ack reason of a vehicle started without a policy key: it cannot check any signature."""
 BUILD_FAILED = "bad-policy"
+ARCHITECTURE_UNKNOWN = "architecture-mismatch"
+ARCHITECTURES = get_args(ActorKind)
+"""The actor kinds `policies.checkpoint.build_actor` can rebuild."""
 """Ack reason when verified weights do not load into the actor they describe."""
 
 
@@ -51,7 +55,7 @@ class PolicyAgent:
 
     def __init__(self, session: zenoh.Session, run: str, vehicle: int, slot: PolicySlot[Any],
                  key: bytes | None, obs_shape: tuple[int, ...], act_shape: tuple[int, ...],
-                 build: Callable[[bytes], Any]):
+                 build: Callable[[bytes, str], Any]):
         self.run, self.vehicle, self.slot = run, vehicle, slot
         self._key, self._shapes, self._build = key, (obs_shape, act_shape), build
         self._lock = threading.Lock()
@@ -78,9 +82,13 @@ class PolicyAgent:
                 raise PolicyRejected(NO_KEY, "this vehicle was started without a policy key")
             msg = verify(data, self._key, *self._shapes)
             pushed = msg.meta.version
+            if msg.meta.architecture not in ARCHITECTURES:
+                raise PolicyRejected(ARCHITECTURE_UNKNOWN,
+                                     f"{msg.meta.architecture!r}; this vehicle builds "
+                                     f"{', '.join(ARCHITECTURES)} actors")
             if msg.meta.version != self.slot.version:
                 try:
-                    policy = self._build(msg.weights)
+                    policy = self._build(msg.weights, msg.meta.architecture)
                 except (ValueError, RuntimeError, KeyError) as exc:
                     raise PolicyRejected(BUILD_FAILED, f"weights do not load: {exc}") from None
                 self.slot.swap(msg.meta.version, policy)
