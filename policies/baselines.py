@@ -17,6 +17,7 @@ from policies.env.swarm_env import SwarmEnv
 from policies.oracle import greedy, solve
 from policies.pipeline import decode_without_weights
 from policies.search import beam_search
+from policies.set_actor import SetConfig, SetPolicy, make_scorer
 
 
 class _StatePolicy:
@@ -54,6 +55,19 @@ class DecoderOnlyPolicy(_StatePolicy):
 
     def choose(self) -> Assignment:
         return decode_without_weights(self.env.decision)
+
+
+class SetPriorPolicy(_StatePolicy):
+    """The any-swarm policy with its learned correction at zero: every move the arg-max of
+    the look-ahead's estimate 0 over the step's tokens (`policies.set_actor`), the share of
+    `gdm-set` and `mlp-set` that needs no training."""
+
+    def __init__(self, env: SwarmEnv) -> None:
+        super().__init__(env)
+        self._prior = SetPolicy(make_scorer(SetConfig(actor="mlp", hidden=4)))
+
+    def choose(self) -> Assignment:
+        return self._prior.choose(self.env.decision)
 
 
 class SearchPolicy(_StatePolicy):
@@ -99,6 +113,7 @@ BASELINES = {
     "greedy": GreedyPolicy,
     "best-single": BestSinglePolicy,
     "decoder-only": DecoderOnlyPolicy,
+    "set-prior": SetPriorPolicy,
     "search": SearchPolicy,
     "leader-only": LeaderOnlyPolicy,
     "random": RandomPolicy,

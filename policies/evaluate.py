@@ -26,8 +26,8 @@ import numpy as np
 
 from policies.train import EnvSpec
 
-METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "greedy", "best-single",
-           "decoder-only", "search", "search-100x", "oracle")
+METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set", "greedy",
+           "best-single", "decoder-only", "set-prior", "search", "search-100x", "oracle")
 """The methods of `swarmctl eval --against all`, in table order."""
 ORACLE_MAX_UAVS = 12
 """The largest swarm the exact oracle is run for in an evaluation (its dynamic programme

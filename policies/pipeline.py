@@ -335,30 +335,50 @@ Scorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """(features (N, C), mask (N, L+1)) -> scores (N, L+1) of every agent's row."""
 
 
-def decode(state: DecisionState, score: Scorer) -> Assignment:
-    """Build the pipeline step by step, each move the best-scoring unmasked grid entry.
+Move = tuple[int, int, np.ndarray]
+"""(end, next UAV, the stage's value in both channels): one step's choice."""
+Chooser = Callable[[Step, LookAhead, np.ndarray], Move | None]
+"""(step, the decision's look-ahead, its terminal constants) -> the holder's move, or None
+when it has none."""
 
-    A holder with no feasible move at all ends the pipeline before its own stage; `execute`
-    then returns the previous stage's result home, as it does for any broken stage."""
-    n_cuts = state.n_blocks + 1
+
+def walk(state: DecisionState, choose: Chooser) -> Assignment:
+    """Build the pipeline one step at a time from the leader, each step's move from
+    `choose`, until a move sends the result home or the holder has no move (it then ends
+    the pipeline before its own stage; `execute` returns the previous stage's result home,
+    as it does for any broken stage)."""
     const = terminal_constants(state)
     ahead = lookahead(state, const)
     step = Step.first()
     uavs: list[int] = []
     ends: list[int] = []
     for _ in range(state.n_uavs + 1):
-        features, mask, value = _moves(state, step, ahead, const)
-        if not mask.any():
+        move = choose(step, ahead, const)
+        if move is None:
             break
-        scores = np.where(mask, score(features, mask), -np.inf)
-        nxt, end = divmod(int(np.argmax(scores)), n_cuts)
+        end, nxt, value = move
         if end > step.start:
             uavs.append(step.holder)
             ends.append(end)
         if nxt == LEADER:
             break
-        step = advance(step, end, nxt, value[:, end, nxt])
+        step = advance(step, end, nxt, value)
     return Assignment(tuple(uavs), tuple(ends))
+
+
+def decode(state: DecisionState, score: Scorer) -> Assignment:
+    """`walk` with each move the best-scoring unmasked grid entry of the agents' rows."""
+    n_cuts = state.n_blocks + 1
+
+    def choose(step: Step, ahead: LookAhead, const: np.ndarray) -> Move | None:
+        features, mask, value = _moves(state, step, ahead, const)
+        if not mask.any():
+            return None
+        scores = np.where(mask, score(features, mask), -np.inf)
+        nxt, end = divmod(int(np.argmax(scores)), n_cuts)
+        return end, nxt, value[:, end, nxt]
+
+    return walk(state, choose)
 
 
 def decode_without_weights(state: DecisionState) -> Assignment:

@@ -26,9 +26,13 @@ from swarmctl.route import Route
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
-and DNN), else the pipeline decoder with no learned weights; the terminal and the report say
-which, and why when it is not a learned one."""
+and DNN), else the shipped any-swarm policy, else the pipeline decoder with no learned
+weights; the terminal and the report say which, and why when it is not a learned one."""
 FALLBACK_POLICY = "decoder-only"
+ANY_SWARM_POLICY = "gdm-set"
+"""The shipped policy for any N and DNN (`policies.set_actor`): `auto` takes it where no
+policy was trained for the mission's own swarm, up to the largest N its teacher solved
+exactly (beyond, it measured below the decoder without weights: docs/learning.md)."""
 BUS_FILE = "bus.json"
 
 
@@ -40,9 +44,9 @@ def run_name(mission: Mission) -> str:
 def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:
     """The shipped GDM-MADDPG policy (`default` first) trained for this N and DNN, if any."""
     from policies.checkpoint import DEFAULT_POLICY as SHIPPED_DEFAULT
-    from policies.checkpoint import POLICY_META, PRETRAINED_DIR, read_policy_meta
+    from policies.checkpoint import read_policy_meta
 
-    names = sorted(p.parent.name for p in PRETRAINED_DIR.glob(f"*/{POLICY_META}"))
+    names = _fixed_size_shipped()
     names.sort(key=lambda name: name != SHIPPED_DEFAULT)
     for name in names:
         meta = read_policy_meta(name)
@@ -61,24 +65,43 @@ class PolicyChoice:
     """Why the run decides without a learned policy; None when it uses one."""
 
 
+def _fixed_size_shipped() -> list[str]:
+    """Names of the shipped policies whose observation is sized by the swarm."""
+    from policies.checkpoint import POLICY_META, PRETRAINED_DIR
+    from policies.set_actor import is_set_policy
+
+    return sorted(p.parent.name for p in PRETRAINED_DIR.glob(f"*/{POLICY_META}")
+                  if not is_set_policy(p.parent))
+
+
 def make_policy(name: str, env: Any) -> PolicyChoice:
     """A baseline by name (it reads the env's exact state), `auto`, or a checkpoint, refused
     with a clear message when it was trained for another swarm."""
     from policies.baselines import BASELINES
-    from policies.checkpoint import load_policy, read_policy_meta
+    from policies.checkpoint import load_policy, read_policy_meta, resolve_policy_dir
+    from policies.set_actor import is_set_policy, load_set_policy, set_policy_exact_up_to
 
     n_uavs = env.config.system.n_uavs
     (model, input_size), = env.config.models
     if name == DEFAULT_POLICY:
         shipped = shipped_policy_for(n_uavs, model, input_size)
+        any_swarm = resolve_policy_dir(ANY_SWARM_POLICY)
+        exact_up_to = set_policy_exact_up_to(any_swarm)
+        if shipped is None and exact_up_to is not None and n_uavs <= exact_up_to:
+            shipped = ANY_SWARM_POLICY
         if shipped is None:
+            beyond = ("" if exact_up_to is None else
+                      f"; {ANY_SWARM_POLICY} learnt from the exact oracle up to N={exact_up_to} "
+                      "and measured no better than the decoder beyond it, docs/learning.md")
             return PolicyChoice(BASELINES[FALLBACK_POLICY](env), FALLBACK_POLICY,
                                 f"no shipped learned policy for N={n_uavs}, {model}@{input_size}"
-                                f" ({shipped_swarms()}); --policy auto decides with "
+                                f" ({shipped_swarms()}{beyond}); --policy auto decides with "
                                 f"{FALLBACK_POLICY}, the pipeline decoder without weights")
         name = shipped
     if name in BASELINES:
         return PolicyChoice(BASELINES[name](env), name, f"--policy {name} is a baseline")
+    if is_set_policy(resolve_policy_dir(name)):
+        return PolicyChoice(load_set_policy(resolve_policy_dir(name)).bound(env), name)
     try:
         meta = read_policy_meta(name)
     except FileNotFoundError as exc:
@@ -92,11 +115,10 @@ def make_policy(name: str, env: Any) -> PolicyChoice:
 
 def shipped_swarms() -> str:
     """The swarms the shipped GDM-MADDPG policies were trained for, as one phrase."""
-    from policies.checkpoint import POLICY_META, PRETRAINED_DIR, read_policy_meta
+    from policies.checkpoint import read_policy_meta
 
     swarms = sorted({(m.env.get("n_uavs"), m.env.get("model"), m.env.get("input_size"))
-                     for m in (read_policy_meta(p.parent.name)
-                               for p in PRETRAINED_DIR.glob(f"*/{POLICY_META}"))
+                     for m in map(read_policy_meta, _fixed_size_shipped())
                      if m.algo == "gdm-maddpg"})
     return "shipped: " + ", ".join(f"N={n} {m}@{s}" for n, m, s in swarms)
 

@@ -1,6 +1,6 @@
 """Which policy `swarmctl run` decides with: the shipped GDM-MADDPG trained for the swarm's N
-and DNN, the decoder without weights otherwise (saying why), and a checkpoint for another
-swarm refused with both shapes."""
+and DNN, else the shipped any-swarm policy, else the decoder without weights (saying why),
+and a checkpoint for another swarm refused with both shapes."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import pytest
 
 from policies.env import EnvConfig, SwarmEnv
 from policies.system_model import SystemConfig
+from swarmctl import dnn_run
 from swarmctl.dnn_run import make_policy
 from swarmctl.errors import UserError
 
@@ -29,8 +30,24 @@ def test_auto_takes_the_paper_policy_for_the_paper_swarm() -> None:
     assert all(0 <= int(a) <= env.action_space(agent).n - 1 for agent, a in actions.items())
 
 
-def test_auto_says_why_it_decides_without_weights_when_nothing_was_trained_for_the_swarm(
-        ) -> None:
+def test_auto_takes_the_any_swarm_policy_where_no_policy_was_trained_for_the_swarm() -> None:
+    env = env_for(3, "alexnet", 224)
+    choice = make_policy("auto", env)
+    assert (choice.name, choice.not_learned) == ("gdm-set", None)
+    observations, _ = env.reset(seed=2)
+    assert set(choice.policy.act(observations)) == set(env.agents)
+
+
+def test_beyond_the_exact_teachers_sizes_auto_says_why_it_decides_without_weights() -> None:
+    choice = make_policy("auto", env_for(20, "yolov5s", 640))
+    assert choice.name == "decoder-only"
+    assert choice.not_learned is not None
+    assert "N=20, yolov5s@640" in choice.not_learned and "up to N=12" in choice.not_learned
+
+
+def test_without_any_learned_policy_auto_says_why_it_decides_without_weights(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(dnn_run, "ANY_SWARM_POLICY", "no-such-policy")
     choice = make_policy("auto", env_for(3, "alexnet", 224))
     assert choice.name == "decoder-only"
     assert choice.not_learned is not None
@@ -45,3 +62,4 @@ def test_a_baseline_asked_for_by_name_is_reported_as_not_learned() -> None:
 def test_a_checkpoint_for_another_swarm_is_refused_naming_both() -> None:
     with pytest.raises(UserError, match=r"trained for N=9, yolov5s@640.*N=3, yolov5s@640"):
         make_policy("default", env_for(3, "yolov5s", 640))
+

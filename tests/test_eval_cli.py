@@ -101,13 +101,13 @@ def test_unknown_method_and_missing_policy_are_user_errors(tmp_path: Path) -> No
 
 def test_beyond_the_oracle_the_long_search_is_the_reference_and_the_rest_say_why_not(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["eval", "--against", "all", "--uavs", "16", "--model", "yolov5s@640",
+    rc = main(["eval", "--against", "all", "--uavs", "16", "--model", "yolov5s-640",
                "--states", "3", "--search-ms", "1", "--json", "--out", str(tmp_path)])
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert report["reference"] == "search-100x" and report["search_budget_ms"] == 1.0
-    assert list(report["methods"]) == ["greedy", "best-single", "decoder-only", "search",
-                                       "search-100x"]
+    assert list(report["methods"]) == ["gdm-set", "mlp-set", "greedy", "best-single",
+                                       "decoder-only", "set-prior", "search", "search-100x"]
     assert report["methods"]["search-100x"]["utility_vs_reference"] == 1.0
     assert report["methods"]["search-100x"]["utility_vs_oracle"] is None
     unavailable = report["unavailable"]
@@ -118,4 +118,4 @@ def test_beyond_the_oracle_the_long_search_is_the_reference_and_the_rest_say_why
 
 def test_an_unprofiled_model_is_a_user_error(tmp_path: Path) -> None:
     assert main(["eval", "--model", "resnet50", "--out", str(tmp_path)]) == 2
-    assert main(["eval", "--model", "yolov5s@333", "--out", str(tmp_path)]) == 2
+    assert main(["eval", "--model", "yolov5s-333", "--out", str(tmp_path)]) == 2

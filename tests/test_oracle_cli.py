@@ -22,8 +22,8 @@ def test_bench_oracle_json(capsys) -> None:
         for n in (5, 8, 10)
     }
     by_name = {r["policy"]: r for r in result["baselines"]}
-    assert set(by_name) == {"oracle", "greedy", "best-single", "decoder-only", "search",
-                            "leader-only", "random"}
+    assert set(by_name) == {"oracle", "greedy", "best-single", "decoder-only", "set-prior",
+                            "search", "leader-only", "random"}
     assert by_name["oracle"]["gap_to_oracle"] == 0.0
     assert all(r["gap_to_oracle"] >= 0.0 for r in by_name.values())
     assert result["env"]["steps"] == 50 and result["env"]["steps_per_s"] > 0

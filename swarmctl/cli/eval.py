@@ -13,10 +13,13 @@ from rich.table import Table
 
 from swarmctl.errors import UserError
 
-LEARNED = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp")
+LEARNED = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set")
+ANY_SWARM = ("gdm-set", "mlp-set")
+"""Learned methods whose policies serve any N and DNN (`policies.set_actor`)."""
 SEARCHES = ("search", "search-100x")
-METHOD_NAMES = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "greedy", "best-single",
-                "decoder-only", "search", "search-100x", "oracle")
+METHOD_NAMES = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set",
+                "greedy", "best-single", "decoder-only", "set-prior", "search", "search-100x",
+                "oracle")
 """`policies.evaluate.METHODS`, restated for the help text without importing torch."""
 DEFAULT_SEARCH_S = 0.002
 
@@ -36,26 +39,25 @@ def policy_dirs(name: str | Path) -> list[Path]:
 
 def learned_factory(directory: Path) -> Any:
     from policies.checkpoint import load_policy
+    from policies.set_actor import is_set_policy, load_set_policy
 
-    policy = load_policy(directory)
+    policy = load_set_policy(directory) if is_set_policy(directory) else load_policy(directory)
     return policy.bound
 
 
 def parse_model(text: str) -> tuple[str, int]:
-    """`NAME[@SIZE]` -> (name, input size); without a size, the first profiled one."""
+    """`NAME-SIZE` (as `swarmctl train --model`) or `NAME` alone, for its first profile
+    (YOLOv5s: 640) -> (name, input size)."""
     from policies.profile import PROFILE_DIR
+    from swarmctl.cli.train import model_option
 
-    name, _, size = text.partition("@")
-    sizes = sorted(int(f.stem.rsplit("-", 1)[1]) for f in PROFILE_DIR.glob(f"{name}-*.json"))
+    if "-" in text:
+        return model_option(text)
+    sizes = sorted(int(f.stem.rsplit("-", 1)[1]) for f in PROFILE_DIR.glob(f"{text}-*.json"))
     if not sizes:
-        known = sorted({f.stem.rsplit("-", 1)[0] for f in PROFILE_DIR.glob("*.json")})
-        raise UserError(f"--model {text}: no profile for {name!r}; known: {', '.join(known)}")
-    if not size:
-        return name, 640 if 640 in sizes else sizes[0]
-    if not size.isdigit() or int(size) not in sizes:
-        raise UserError(f"--model {text}: {name} is profiled at input sizes "
-                        f"{', '.join(map(str, sizes))}")
-    return name, int(size)
+        known = sorted(p.stem for p in PROFILE_DIR.glob("*.json"))
+        raise UserError(f"--model {text!r}: no profile; known: {', '.join(known)}")
+    return text, 640 if 640 in sizes else sizes[0]
 
 
 @click.command("eval")
@@ -67,13 +69,17 @@ def parse_model(text: str) -> tuple[str, int]:
               help="MADDPG (MLP actor) policy directory, or the shipped one.")
 @click.option("--maddpg-pp", "maddpg_pp", default="maddpg-pp", show_default=True,
               help="MADDPG with path planning: policy directory, or the shipped one.")
+@click.option("--set-policy", "set_policy", default="gdm-set", show_default=True,
+              help="The any-swarm GDM policy (swarmctl train-set): directory or the shipped one.")
+@click.option("--mlp-set-policy", "mlp_set_policy", default="mlp-set", show_default=True,
+              help="The any-swarm policy with an MLP scorer: directory or the shipped one.")
 @click.option("--against", default="all", show_default=True,
               help=f"'all' or a comma list of: {', '.join(METHOD_NAMES)} (the reference is "
                    "always included: the oracle up to N = 12, else search-100x).")
 @click.option("--uavs", type=click.IntRange(2, 64), default=None,
               help="Swarm size N of the states. [default: the GDM-MADDPG policy's]")
-@click.option("--model", "model_name", default=None, metavar="NAME[@SIZE]",
-              help="DNN of the tasks, e.g. yolov5s@640, alexnet. [default: the policy's]")
+@click.option("--model", "model_name", default=None, metavar="NAME[-SIZE]",
+              help="DNN of the tasks, e.g. yolov5s-640, alexnet. [default: the policy's]")
 @click.option("--search-ms", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Budget per decision of `search` (search-100x: 100x it). [default: the "
                    "GDM-MADDPG policy's median decision time in this run, else 2 ms]")
@@ -83,7 +89,8 @@ def parse_model(text: str) -> tuple[str, int]:
 @click.option("--states", type=click.IntRange(2), default=200, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
-def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, against: str,
+def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_policy: str,
+             mlp_set_policy: str, against: str,
              uavs: int | None, model_name: str | None, search_ms: float | None,
              mission: Path | None, seed: int, states: int, as_json: bool, out: Path) -> None:
     """Every method on the same held-out states: mean utility as a fraction of the
@@ -109,9 +116,17 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, against: 
         raise UserError(f"--against: unknown method(s) {', '.join(unknown)}; "
                         f"known: {', '.join(METHODS)}")
     sources = {"gdm-maddpg": policy, "gdm-maddpg-rl": rl_policy, "maddpg": maddpg,
-               "maddpg-pp": maddpg_pp}
-    dirs = {m: policy_dirs(sources[m]) for m in METHODS if m in wanted and m in LEARNED}
-    first = next(iter(dirs.values()), None)
+               "maddpg-pp": maddpg_pp, "gdm-set": set_policy, "mlp-set": mlp_set_policy}
+    unavailable: dict[str, str] = {}
+    dirs: dict[str, list[Path]] = {}
+    for m in (m for m in METHODS if m in wanted and m in LEARNED):
+        try:
+            dirs[m] = policy_dirs(sources[m])
+        except UserError as exc:
+            if against != "all" or m not in ANY_SWARM:
+                raise
+            unavailable[m] = str(exc)
+    first = next((ds for m, ds in dirs.items() if m not in ANY_SWARM), None)
     try:
         spec = EnvSpec.from_dict(read_policy_meta(first[0]).env) if first else EnvSpec()
     except (FileNotFoundError, KeyError, ValueError) as exc:
@@ -128,12 +143,14 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, against: 
         n_uavs, route = planned_route(mission)
         spec = replace(spec, n_uavs=n_uavs, route=route)
     reference = "oracle" if spec.n_uavs <= ORACLE_MAX_UAVS else "search-100x"
-    unavailable: dict[str, str] = {}
     if spec.n_uavs > ORACLE_MAX_UAVS and "oracle" in wanted:
         unavailable["oracle"] = (f"N = {spec.n_uavs} is beyond the exact oracle's reach "
                                  f"(run up to N = {ORACLE_MAX_UAVS})")
     experts: dict[str, str] = {}
     for name, ds in list(dirs.items()):
+        if name in ANY_SWARM:
+            experts[name] = "teacher"
+            continue
         for d in ds:
             meta = read_policy_meta(d)
             experts[name] = experts.get(name, meta.config.expert)

@@ -1,0 +1,303 @@
+"""A split policy for any swarm: the pipeline decoder's moves scored one by one by a shared
+network, so nothing in it is sized by N or by the DNN's number of blocks.
+
+At every step of `pipeline.decode` the holder of the data chooses one move (b, v): end its
+stage at cut b and hand the tensor to v (v = the leader: send the result home). Each open
+move becomes one token of `ENTRY_FEATURES` numbers: what the system model says of it (the
+stage's value, the exact U if it ends the pipeline, the look-ahead's two estimates of the U
+it can lead to, each also relative to the step's best, whether v could finish alone or in two
+stages from b and how far it could get), where the pipeline stands (cut, prefix values,
+followers left, the swarm's size) and what v is (its speed, energy and link from the holder,
+each relative to the swarm). One network scores every token with the same weights, so the
+policy is equivariant to the order of the followers and runs at any N and L; the move is the
+arg-max over the step's tokens.
+
+The scorer is either an MLP or, as the paper's GDM actor, a conditional DDPM whose x_0 is the
+token's score: T reverse steps (Eqs. 26-28) from x_T = 0 at decision time, conditioned on
+the token. Training is in `policies.set_train`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from policies.env.assignment import LEADER, Assignment
+from policies.env.decision import DecisionState
+from policies.pipeline import (
+    VALUE_SCALE,
+    LookAhead,
+    Move,
+    Moves,
+    Step,
+    estimate_totals,
+    moves,
+    walk,
+)
+
+ENTRY_FEATURES = 22
+META_FILE = "policy.json"
+WEIGHTS_FILE = "policy.safetensors"
+KIND = "set-actor"
+"""`policy.json`'s `kind` for these checkpoints (the fixed-size ones have none)."""
+
+
+@dataclass(frozen=True)
+class StepTokens:
+    """The open moves of one step: their tokens and where each sits in the (b, v) grid."""
+
+    tokens: np.ndarray
+    """(K, ENTRY_FEATURES) float32."""
+    cut: np.ndarray
+    """(K,) b of each move."""
+    nxt: np.ndarray
+    """(K,) v of each move."""
+    grid: Moves
+
+
+def step_tokens(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
+                ) -> StepTokens:
+    """The tokens of every move open at `step` (none when the holder has no move)."""
+    n, n_blocks = state.n_uavs, state.n_blocks
+    grid = moves(state, step, ahead, const)
+    cut, nxt = np.nonzero(grid.mask)
+    k = len(cut)
+    if k == 0:
+        return StepTokens(np.empty((0, ENTRY_FEATURES), np.float32), cut, nxt, grid)
+    est = estimate_totals(step, ahead, grid, const)[:, nxt, cut] / VALUE_SCALE  # (2, K)
+    n_cuts = n_blocks + 1
+    rows = ahead.rows.reshape(n, 4, n_cuts)[nxt, :, cut]  # (K, 4)
+    home = nxt == LEADER
+    rate = state.rate_bps[step.holder, nxt]
+    rate = np.where(home | (nxt == step.holder), 0.0, rate)
+    top_rate = max(float(np.max(rate)), 1.0)
+    free = n - 1 - len(step.used) - (step.holder != LEADER)
+    out = np.empty((k, ENTRY_FEATURES), np.float32)
+    out[:, 0] = grid.value[cut, nxt] / VALUE_SCALE
+    out[:, 1] = np.where(home, grid.end_total[cut] / VALUE_SCALE, 0.0)
+    out[:, 2:4] = est.T
+    out[:, 4:6] = (est - est.max(axis=1, keepdims=True)).T
+    out[:, 6:10] = rows
+    out[:, 10] = home
+    out[:, 11] = cut / n_blocks
+    out[:, 12] = (cut - step.start) / n_blocks
+    out[:, 13] = step.start / n_blocks
+    out[:, 14] = step.prefix[0] / VALUE_SCALE
+    out[:, 15] = step.prefix[1] / VALUE_SCALE
+    out[:, 16] = free / max(n - 1, 1)
+    out[:, 17] = math.log2(n) / 6.0
+    out[:, 18] = state.compute_hz[nxt] / state.compute_hz.max()
+    out[:, 19] = state.energy_left_j[nxt] / state.battery_j[nxt]
+    out[:, 20] = rate / top_rate
+    out[:, 21] = len(step.used) / max(n - 1, 1)
+    return StepTokens(out, cut, nxt, grid)
+
+
+TokenScorer = Callable[[np.ndarray], np.ndarray]
+"""(K, ENTRY_FEATURES) tokens -> (K,) scores."""
+
+
+def decode_tokens(state: DecisionState, score: TokenScorer) -> Assignment:
+    """`pipeline.walk` with each move the best-scoring token of its step."""
+
+    def choose(step: Step, ahead: LookAhead, const: np.ndarray) -> Move | None:
+        at = step_tokens(state, step, ahead, const)
+        if len(at.cut) == 0:
+            return None
+        k = int(np.argmax(score(at.tokens)))
+        end, nxt = int(at.cut[k]), int(at.nxt[k])
+        return end, nxt, at.grid.both[:, end, nxt]
+
+    return walk(state, choose)
+
+
+@dataclass(frozen=True)
+class SetConfig:
+    actor: str = "diffusion"
+    """'diffusion' (the GDM actor) or 'mlp'."""
+    hidden: int = 64
+    diffusion_steps: int = 5
+
+
+PRIOR_COLUMN = 4
+"""The token column the score starts from: the look-ahead's estimate 0 of the U a move can
+lead to (v runs one stage of its choice from b and sends the result home), less the step's
+best (0 for the best move, negative for the others)."""
+PRIOR_WEIGHT = 5.0
+"""Its initial weight (learned): the estimate's own ranking, as a confident softmax."""
+
+
+class _Scorer(nn.Module):
+    """score = w * the system model's estimate (`PRIOR_COLUMN`) + a learned correction that
+    starts at zero, so the untrained scorer is the arg-max of that estimate and what
+    training adds is the correction."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.prior_weight = nn.Parameter(torch.tensor(PRIOR_WEIGHT))
+
+    def prior(self, tokens: Tensor) -> Tensor:
+        return self.prior_weight * tokens[..., PRIOR_COLUMN]
+
+
+def _start_at_zero(layer: nn.Linear) -> None:
+    """A last layer of zeros: the untrained correction is 0, the scorer the prior alone."""
+    nn.init.zeros_(layer.weight)
+    nn.init.zeros_(layer.bias)
+
+
+class TokenMLP(_Scorer):
+    """A token's score: the prior plus F -> hidden -> hidden -> 1, SiLU."""
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(ENTRY_FEATURES, hidden), nn.SiLU(),
+                                 nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 1))
+        _start_at_zero(self.net[-1])
+
+    def forward(self, tokens: Tensor) -> Tensor:
+        return self.prior(tokens) + self.net(tokens).squeeze(-1)
+
+
+class TokenDiffusion(_Scorer):
+    """A conditional DDPM over one token's score correction: eps_theta(x_t, token, t), the VP
+    schedule of `policies.diffusion`, and its reverse chain from x_T = 0 (Eq. 28 without z)
+    as the correction added to the prior. The token's share of the first layer is computed
+    once per chain, not once per step."""
+
+    def __init__(self, hidden: int, steps: int) -> None:
+        super().__init__()
+        from policies.diffusion import vp_schedule
+
+        schedule = vp_schedule(steps)
+        self.register_buffer("betas", schedule.betas)
+        self.register_buffer("alphas", schedule.alphas)
+        self.register_buffer("alpha_bars", schedule.alpha_bars)
+        self.cond = nn.Linear(ENTRY_FEATURES, hidden)
+        self.x_in = nn.Linear(1, hidden, bias=False)
+        self.t_emb = nn.Embedding(steps, hidden)
+        self.body = nn.Sequential(nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
+                                  nn.Linear(hidden, 1))
+        _start_at_zero(self.body[-1])
+
+    @property
+    def steps(self) -> int:
+        return int(self.betas.shape[0])
+
+    def _eps(self, h: Tensor) -> Tensor:
+        """eps_theta from the first layer's output h = cond(token) + x_t's share + t's."""
+        hidden, out = self.body[1], self.body[3]
+        h = F.silu(F.linear(F.silu(h), hidden.weight, hidden.bias))
+        return F.linear(h, out.weight, out.bias).squeeze(-1)
+
+    def forward(self, tokens: Tensor) -> Tensor:
+        """The prior plus x_0 of the noise-free reverse chain: each token's score. x_T = 0,
+        so the first step's x_t share is skipped; functional calls, since a decision scores
+        a few hundred tokens and the modules' dispatch would cost more than their products."""
+        cond = self.cond(tokens)
+        x_weight = self.x_in.weight[:, 0]
+        coef = (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist()
+        root = torch.sqrt(self.alphas).tolist()
+        x: Tensor | None = None
+        for k in reversed(range(self.steps)):
+            h = cond + self.t_emb.weight[k]
+            if x is not None:
+                h = torch.addcmul(h, x[..., None], x_weight)
+            eps = self._eps(h)
+            x = (-coef[k] / root[k]) * eps if x is None else (x - coef[k] * eps) / root[k]
+        assert x is not None, "a schedule has at least one step"
+        return self.prior(tokens) + x
+
+    def denoising_loss(self, x_0: Tensor, tokens: Tensor, valid: Tensor) -> Tensor:
+        """Eq. 29 on every `valid` token: x_0 = +1 for the teacher's move, -1 for the
+        others."""
+        k = torch.randint(0, self.steps, x_0.shape)
+        noise = torch.randn_like(x_0)
+        abar = self.alpha_bars[k]
+        x_t = torch.sqrt(abar) * x_0 + torch.sqrt(1.0 - abar) * noise
+        h = self.cond(tokens) + self.x_in(x_t[..., None]) + self.t_emb(k)
+        return ((noise - self._eps(h)) ** 2)[valid].mean()
+
+
+def make_scorer(config: SetConfig) -> nn.Module:
+    if config.actor == "mlp":
+        return TokenMLP(config.hidden)
+    if config.actor == "diffusion":
+        return TokenDiffusion(config.hidden, config.diffusion_steps)
+    raise ValueError(f"unknown set actor {config.actor!r}: 'diffusion' or 'mlp'")
+
+
+class SetPolicy:
+    """A `Policy` for any swarm: decides `env.decision` with `decode_tokens` and the scorer."""
+
+    def __init__(self, scorer: nn.Module, env: Any = None, name: str = "set") -> None:
+        self.scorer = scorer.eval()
+        self.env = env
+        self.name = name
+
+    def score(self, tokens: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.scorer(torch.from_numpy(tokens)).numpy()
+
+    def choose(self, state: DecisionState) -> Assignment:
+        return decode_tokens(state, self.score)
+
+    def act(self, observations: Any) -> dict[str, int]:
+        state = self.env.decision
+        actions = self.choose(state).to_actions(state.n_uavs)
+        return {a: actions[i] for i, a in enumerate(self.env.possible_agents)
+                if a in observations}
+
+    def bound(self, env: Any) -> SetPolicy:
+        """The same weights deciding on `env` (what `swarmctl eval` builds per state)."""
+        return SetPolicy(self.scorer, env, self.name)
+
+
+def save_set_policy(directory: Path, scorer: nn.Module, config: SetConfig, algo: str,
+                    made_by: str, extra: dict[str, Any] | None = None) -> None:
+    from safetensors.torch import save_file
+
+    directory.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.contiguous() for k, v in scorer.state_dict().items()},
+              directory / WEIGHTS_FILE)
+    meta = {"kind": KIND, "algo": algo, "config": asdict(config), "made_by": made_by,
+            "features": ENTRY_FEATURES, **(extra or {})}
+    (directory / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
+
+
+def is_set_policy(directory: Path) -> bool:
+    try:
+        return json.loads((directory / META_FILE).read_text()).get("kind") == KIND
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def set_policy_exact_up_to(directory: Path) -> int | None:
+    """The largest N whose states the set policy in `directory` learnt from the exact
+    oracle (its teacher's `oracle_max_uavs`), or None if `directory` holds no set policy."""
+    if not is_set_policy(directory):
+        return None
+    teacher = json.loads((directory / META_FILE).read_text()).get("teacher", {})
+    sizes = [n for n in teacher.get("sizes", []) if n <= teacher.get("oracle_max_uavs", 0)]
+    return max(sizes, default=None)
+
+
+def load_set_policy(directory: Path) -> SetPolicy:
+    from safetensors.torch import load_file
+
+    meta = json.loads((directory / META_FILE).read_text())
+    if meta.get("kind") != KIND or meta.get("features") != ENTRY_FEATURES:
+        raise ValueError(f"{directory}: not a set-actor policy of {ENTRY_FEATURES} features")
+    config = SetConfig(**meta["config"])
+    scorer = make_scorer(config)
+    scorer.load_state_dict(load_file(directory / WEIGHTS_FILE))
+    return SetPolicy(scorer, name=meta["algo"])

@@ -1,0 +1,127 @@
+"""The any-swarm policy: one set of weights at every N and DNN, equivariant to the followers'
+order, teacher steps that rebuild the teacher's pipeline, and a fit that learns something the
+system model's own estimate does not."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from policies.env.assignment import LEADER, Assignment
+from policies.env.decision import StageTable, execute
+from policies.evaluate import state_seed
+from policies.oracle import solve
+from policies.set_actor import (
+    ENTRY_FEATURES,
+    SetConfig,
+    SetPolicy,
+    decode_tokens,
+    load_set_policy,
+    make_scorer,
+    save_set_policy,
+)
+from policies.set_train import TeacherSpec, collect, fit, teacher, teacher_steps, train_seed
+from policies.train import EnvSpec
+from tests.test_relabel import renumbered_decision
+
+
+def untrained(actor: str = "mlp") -> SetPolicy:
+    with torch.random.fork_rng():
+        torch.manual_seed(3)
+        return SetPolicy(make_scorer(SetConfig(actor=actor, hidden=16, diffusion_steps=2)))
+
+
+@pytest.mark.parametrize(("n_uavs", "model", "size"), [(2, "yolov5s", 640), (5, "alexnet", 224),
+                                                       (9, "vgg16", 224), (40, "yolov5s", 320)])
+def test_one_set_of_weights_decides_at_any_swarm_size_and_dnn(
+        n_uavs: int, model: str, size: int) -> None:
+    policy = untrained("diffusion")
+    env = EnvSpec(n_uavs=n_uavs, model=model, input_size=size).make()
+    for k in range(3):
+        env.reset(seed=state_seed(8, k))
+        chosen = policy.choose(env.decision)
+        assert LEADER not in chosen.uavs[1:] and len(set(chosen.uavs)) == len(chosen.uavs)
+        assert execute(env.decision, chosen).executed == chosen  # every stage feasible
+
+
+class Hinted(torch.nn.Module):
+    """The relaxed-chain estimate (token column 3) plus a random network's say on every
+    feature: decisions that hand the data on, and read every column."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.noise = untrained().scorer
+
+    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        return tokens[..., 3] + 0.3 * self.noise(tokens)
+
+
+def test_renumbering_the_followers_renumbers_the_decision() -> None:
+    policy = SetPolicy(Hinted())
+    env = EnvSpec(n_uavs=7).make()
+    rng = np.random.default_rng(0)
+    multi = 0
+    for k in range(8):
+        env.reset(seed=state_seed(9, k))
+        state = env.decision
+        order = np.concatenate([[0], 1 + rng.permutation(6)])
+        inverse = np.argsort(order)
+        chosen = policy.choose(state)
+        renamed = Assignment(tuple(int(inverse[u]) for u in chosen.uavs), chosen.split_points)
+        assert policy.choose(renumbered_decision(state, order)) == renamed
+        multi += len(chosen.uavs) > 1
+    assert multi >= 1, "some decisions should hand the data on"
+
+
+def follow(labels: Iterator[int]) -> Callable[[np.ndarray], np.ndarray]:
+    """A scorer that puts all its weight on the given token, one per call."""
+    def score(tokens: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(tokens))
+        out[next(labels)] = 1.0
+        return out
+    return score
+
+
+def test_the_teachers_steps_rebuild_the_teachers_pipeline() -> None:
+    env = EnvSpec(n_uavs=6).make()
+    lengths = set()
+    for k in range(10):
+        env.reset(seed=state_seed(4, k))
+        best = solve(StageTable.build(env.decision)).assignment
+        labels = iter([label for _, label in teacher_steps(env.decision, best)])
+        assert decode_tokens(env.decision, follow(labels)) == best
+        lengths.add(len(best.uavs))
+    assert len(lengths) >= 2
+
+
+@pytest.mark.parametrize("actor", ["mlp", "diffusion"])
+def test_a_fit_learns_the_teachers_moves(actor: str) -> None:
+    """On 40 states at N = 6 the fit must halve the cross-entropy of the teacher's moves
+    (an untrained scorer, the system model's estimate alone, starts at 1.7) and decide as
+    the teacher on most of them. The estimate alone already picks the teacher's move first
+    (with ties) in 57 of the 64 steps, so the likelihood is what shows the learning."""
+    spec = TeacherSpec(sizes=(6,), models=(("yolov5s", 640),))
+    steps = collect(spec, 40, seed=1)
+    config = SetConfig(actor=actor, hidden=64, diffusion_steps=2)
+    scorer, logs = fit(steps, config, epochs=40, seed=0, batch=8)
+    assert logs[-1].loss < 0.5 * logs[0].loss, [round(log.loss, 3) for log in logs]
+    env = EnvSpec(n_uavs=6).make()
+    policy, same = SetPolicy(scorer), 0
+    for k in range(40):
+        env.reset(seed=train_seed(1, k))
+        same += policy.choose(env.decision) == teacher(env.decision, spec)
+    assert same >= 30
+
+
+def test_a_saved_policy_loads_with_the_same_scores(tmp_path: Path) -> None:
+    policy = untrained("diffusion")
+    save_set_policy(tmp_path, policy.scorer, SetConfig(actor="diffusion", hidden=16,
+                                                       diffusion_steps=2), "gdm-set", "test")
+    back = load_set_policy(tmp_path)
+    tokens = np.random.default_rng(0).normal(size=(30, ENTRY_FEATURES)).astype(np.float32)
+    assert np.array_equal(back.score(tokens), policy.score(tokens))
+    assert back.name == "gdm-set"
