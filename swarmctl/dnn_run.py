@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import json
 import re
+import secrets
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,8 +38,11 @@ BUS_FILE = "bus.json"
 
 
 def run_name(mission: Mission) -> str:
-    """The mission's name as one key chunk (`[A-Za-z0-9_.-]+`)."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "-", mission.name).strip("-") or "run"
+    """This run's bus name: the mission's name as one key chunk (`[A-Za-z0-9_.-]+`) and 8
+    random hex digits, so that two runs of one mission on one router never share keys
+    (each would answer the other's tasks)."""
+    base = re.sub(r"[^A-Za-z0-9_.-]+", "-", mission.name).strip("-") or "run"
+    return f"{base}-{secrets.token_hex(4)}"
 
 
 def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:

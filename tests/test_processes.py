@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -29,4 +30,5 @@ def test_demo_flies_and_runs_every_dnn_task_across_vehicle_processes(tmp_path: P
     assert any(u != 0 for r in rows for u in r["ran"]["uavs"])  # followers computed
     assert dnn["latency_wall_mean_s"] == pytest.approx(
         sum(r["latency_wall_s"] for r in rows) / 12, abs=1e-5)
-    assert json.loads((tmp_path / "bus.json").read_text())["run"] == "demo"
+    bus_run = json.loads((tmp_path / "bus.json").read_text())["run"]
+    assert re.fullmatch(r"demo-[0-9a-f]{8}", bus_run) and dnn["run"] == bus_run

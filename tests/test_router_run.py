@@ -8,9 +8,10 @@ import sys
 from pathlib import Path
 
 import pytest
+import zenoh
 
+from vehicles_sim.bus import keys
 from vehicles_sim.bus.config import client_config, free_tcp_endpoint
-from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.session import open_session
 
 pytestmark = pytest.mark.slow
@@ -39,24 +40,32 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
         assert "listening on " + endpoint in router.stdout.readline()
         # A client of the router sees every vehicle's token: they registered there, since
         # clients have no other way to meet.
+        # The run's bus name gets a random suffix (`dnn_run.run_name`), so watch every run.
         observer = open_session(client_config(endpoint))
-        seen: set[int] = set()
-        watcher = VehicleWatcher(observer, "routed", on_join=seen.add)
+        seen: set[tuple[str, int]] = set()
+
+        def joined(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                seen.add((str(sample.key_expr).split("/")[1], keys.vehicle_of(
+                    str(sample.key_expr))))
+
+        watcher = observer.liveliness().declare_subscriber("swarm/*/vehicle/*/alive", joined)
         done = subprocess.run([sys.executable, "-m", "swarmctl", "run", str(mission),
                                "--processes", "--connect", endpoint, "--speedup", "50",
                                "--out", str(out)], capture_output=True, text=True, timeout=180)
-        watcher.close()
+        watcher.undeclare()
         observer.close()
     finally:
         router.terminate()
         router.wait(10)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert json.loads((out / "bus.json").read_text()) == {
-        "run": "routed", "connect": endpoint, "router": True}
+    bus = json.loads((out / "bus.json").read_text())
+    assert bus["run"].startswith("routed-")
+    assert bus == {"run": bus["run"], "connect": endpoint, "router": True}
     report = json.loads((out / "report.json").read_text())
     assert {v["status"] for v in report["vehicles"].values()} == {"completed"}
     dnn = report["dnn"]
     assert dnn["tasks"] == 4 and dnn["completed"] == 4 and dnn["lost"] == 0
     assert all(r["status"] == "completed" and r["latency_wall_s"] > 0 for r in dnn["per_task"])
     assert any(u != 0 for r in dnn["per_task"] for u in r["ran"]["uavs"])
-    assert seen == {0, 1, 2}
+    assert seen == {(bus["run"], v) for v in (0, 1, 2)}
