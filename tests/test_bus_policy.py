@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 
@@ -90,12 +91,32 @@ def test_signed_but_invalid_metadata_is_malformed(meta: PolicyMeta) -> None:
 def test_load_key_strips_whitespace_and_refuses_short_or_missing_files(tmp_path: Path) -> None:
     path = tmp_path / "policy.key"
     path.write_bytes(b"0123456789abcdef0123\n")
+    path.chmod(0o600)
     assert load_key(path) == b"0123456789abcdef0123"
     path.write_bytes(b"short\n")
     with pytest.raises(ValueError, match="holds 5 bytes"):
         load_key(path)
     with pytest.raises(ValueError, match="No such file"):
         load_key(tmp_path / "missing.key")
+
+
+def test_load_key_refuses_what_ssh_would_and_a_key_of_one_letter(tmp_path: Path) -> None:
+    """Issue 17, case 12: any size was read (/dev/zero: MemoryError), and a world-readable
+    key or 16 bytes of one repeated letter were accepted without a word."""
+    with pytest.raises(ValueError, match="not a regular file"):
+        load_key(Path("/dev/zero"))
+    path = tmp_path / "policy.key"
+    path.write_bytes(b"a" * 16)
+    path.chmod(0o600)
+    with pytest.raises(ValueError, match="1 distinct bytes"):
+        load_key(path)
+    path.write_bytes(os.urandom(8192))
+    with pytest.raises(ValueError, match="8192 bytes; a key file holds at most 4096"):
+        load_key(path)
+    path.write_bytes(b"0123456789abcdef0123")
+    path.chmod(0o644)
+    with pytest.raises(ValueError, match="readable by others .mode 0644.; chmod 600"):
+        load_key(path)
 
 
 def test_slot_swaps_forward_only_and_counts_decisions_per_version() -> None:

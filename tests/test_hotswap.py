@@ -29,6 +29,7 @@ KEY = b"hot-swap test key 0123456789"
 def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
     key_file = tmp_path / "policy.key"
     key_file.write_bytes(KEY + b"\n")
+    key_file.chmod(0o600)
     mission = demo_mission()
     with DnnRun(mission, plan(mission), BusOptions(policy_key=key_file), tmp_path) as dnn:
         stage = dnn.stage

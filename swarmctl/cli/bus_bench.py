@@ -84,6 +84,7 @@ def _fleet(n: int, threads: int = 0) -> Iterator[Any]:
     with tempfile.TemporaryDirectory() as tmp:
         key_file = Path(tmp) / "policy.key"
         key_file.write_bytes(KEY)
+        key_file.chmod(0o600)
         fleet = Fleet(n, key_file, threads)
         try:
             yield fleet

@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
+import stat
 import struct
 import threading
 from collections import Counter
@@ -29,6 +30,9 @@ _SIGNED = 0x01
 _PREFIX = struct.Struct("<4sBBHI")
 _MAC_LEN = hashlib.sha256().digest_size
 MIN_KEY_BYTES = 16
+MIN_KEY_DISTINCT = 8
+"""Distinct byte values a key needs: 32 random bytes have ~28, a hex string up to 16."""
+MAX_KEY_FILE_BYTES = 4096
 
 
 class PolicyRejected(ValueError):
@@ -57,14 +61,31 @@ class PolicyMessage:
 
 
 def load_key(path: Path) -> bytes:
-    """The HMAC key: the file's bytes without surrounding whitespace, at least 16 of them."""
+    """The HMAC key: the file's bytes without surrounding whitespace, at least 16 of them.
+
+    Refused, as ssh refuses its keys: anything but a regular file (a FIFO or a device would
+    hang or fill memory), a file over `MAX_KEY_FILE_BYTES`, a file group or others may read,
+    and a key of fewer than `MIN_KEY_DISTINCT` distinct bytes (one letter repeated)."""
+    path = Path(path)
     try:
-        key = Path(path).read_bytes().strip()
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"policy key file {path} is not a regular file")
+        if info.st_size > MAX_KEY_FILE_BYTES:
+            raise ValueError(f"policy key file {path} is {info.st_size} bytes; a key file "
+                             f"holds at most {MAX_KEY_FILE_BYTES}")
+        if info.st_mode & 0o077:
+            raise ValueError(f"policy key file {path} is readable by others (mode "
+                             f"{stat.S_IMODE(info.st_mode):04o}); chmod 600 it")
+        key = path.read_bytes().strip()
     except OSError as exc:
         raise ValueError(f"policy key file {path}: {exc.strerror}") from None
     if len(key) < MIN_KEY_BYTES:
         raise ValueError(f"policy key file {path} holds {len(key)} bytes, "
                          f"at least {MIN_KEY_BYTES} are needed")
+    if len(set(key)) < MIN_KEY_DISTINCT:
+        raise ValueError(f"policy key file {path} has {len(set(key))} distinct bytes; a key "
+                         f"needs at least {MIN_KEY_DISTINCT} (e.g. head -c 32 /dev/urandom)")
     return key
 
 
