@@ -35,9 +35,10 @@ def write_flight_png(path: Path, record: FlightRecord) -> None:
     if len(route.stops) <= 30:
         for s in route.stops:
             ax.annotate(s.id, (s.east_m / 1000, s.north_m / 1000), textcoords="offset points",
-                        xytext=(5, 5), fontsize=7)
+                        xytext=(5, 5), fontsize=7, parse_math=False)
     ax.scatter([0], [0], marker="*", s=200, color="tab:red", edgecolor="black", zorder=5)
-    ax.set_title(f"{record.mission.name}: planned route and flown tracks", fontsize=11)
+    ax.set_title(f"{record.mission.name}: planned route and flown tracks", fontsize=11,
+                 parse_math=False)  # user text: a "$" must not start mathtext
     ax.set_xlabel("east (km)")
     ax.set_ylabel("north (km)")
     ax.set_aspect("equal", adjustable="datalim")

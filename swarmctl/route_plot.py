@@ -44,7 +44,7 @@ def write_route_png(path: Path, planned: Route, greedy: Route) -> None:
     _draw(axes[0], planned, f"(a) {planned.method}")
     _draw(axes[1], greedy, "(b) greedy (nearest neighbour)")
     fig.suptitle(f"{planned.mission}: {len(planned.stops)} targets, marker area ~ task size",
-                 fontsize=11)
+                 fontsize=11, parse_math=False)  # a mission name is user text, not mathtext
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

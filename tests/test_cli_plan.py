@@ -71,3 +71,30 @@ def test_bench_planner_json(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_bench_planner_bad_sizes() -> None:
     assert main(["bench", "planner", "--sizes", "ten"]) == 2
+
+
+HOSTILE = """\
+name: 'a[/]b $\\undefinedmacro{x}$ [bold]'
+origin: {lat: 47.397742, lon: 8.545594}
+altitude_m: 20
+speed_mps: 20
+swarm: {vehicles: 3, formation: line, spacing_m: 10}
+targets:
+  - {id: "[/]", east_m: 200.0, north_m: 0.0, task_gb: 2.0}
+  - {id: "$x^$", east_m: 200.0, north_m: 200.0, task_gb: 1.0}
+"""
+
+
+def test_markup_and_mathtext_in_user_text_are_printed_and_drawn_as_text(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 17, case 9: `[/]` in a mission name, target id or file name raised rich's
+    MarkupError, and `$\\undefinedmacro{x}$` in a mission name crashed matplotlib."""
+    mission = tmp_path / "m.yaml"
+    mission.write_text(HOSTILE)
+    assert main(["validate", str(mission)]) == 0
+    assert "a[/]b $\\undefinedmacro{x}$ [bold]" in " ".join(capsys.readouterr().out.split())
+    assert main(["plan", str(mission), "--out", str(tmp_path / "out")]) == 0
+    assert "$x^$" in capsys.readouterr().out  # the target id, in the legs table
+    assert (tmp_path / "out" / "route.png").stat().st_size > 10_000
+    assert main(["validate", str(tmp_path / "[/]missing.yaml")]) == 2
+    assert "[/]missing.yaml" in capsys.readouterr().err

@@ -14,6 +14,7 @@ import sys
 
 import click
 from rich.console import Console
+from rich.markup import escape
 
 from swarmctl.errors import UserError
 
@@ -49,8 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = app.main(args=argv, prog_name="swarmctl", standalone_mode=False)
     except UserError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True,
-                          markup=True)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False,
+                          soft_wrap=True, markup=True)
         rc = exc.exit_code
     except click.ClickException as exc:
         exc.show()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from swarmctl.errors import UserError
@@ -39,13 +40,13 @@ def plan_cmd(file: Path, out: Path, method: str | None) -> None:
     except OSError as exc:
         raise UserError(f"{out}: cannot write the plan ({exc.strerror or exc})") from None
     console = Console()
-    table = Table(title=f"{mission.name}: {route.method}, seed {route.seed}")
+    table = Table(title=escape(f"{mission.name}: {route.method}, seed {route.seed}"))
     for col in ("#", "leg", "distance m", "t_next s", "t_q s", "hover s", "task GB"):
         table.add_column(col, justify="right" if col != "leg" else "left")
     sizes = {s.id: s for s in route.stops}
     for i, leg in enumerate(route.legs, start=1):
         stop = sizes.get(leg.from_id)
-        table.add_row(str(i), f"{leg.from_id} -> {leg.to_id}", f"{leg.distance_m:,.0f}",
+        table.add_row(str(i), escape(f"{leg.from_id} -> {leg.to_id}"), f"{leg.distance_m:,.0f}",
                       f"{leg.t_next_s:.1f}", f"{leg.t_q_s:.1f}",
                       f"{stop.hover_s:.1f}" if stop else "0.0",
                       f"{stop.task_gb:.1f}" if stop else "")
@@ -55,8 +56,8 @@ def plan_cmd(file: Path, out: Path, method: str | None) -> None:
         f"F = {route.cost:,.1f}   distance = {route.distance_m / 1000:.3f} km   "
         f"({planner_s * 1000:.1f} ms)\n"
         f"greedy: F = {greedy.cost:,.1f}   distance = {greedy.distance_m / 1000:.3f} km   "
-        f"gain over greedy: {gain_pct(route, greedy):.1f} % in F", highlight=False)
-    console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False)
+        f"gain over greedy: {gain_pct(route, greedy):.1f} % in F", highlight=False, markup=False)
+    console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False, markup=False)
 
 
 @click.group("missions")

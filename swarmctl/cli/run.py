@@ -14,6 +14,7 @@ from typing import Any
 
 import click
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from swarmctl.errors import UserError
@@ -153,7 +154,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             stage = stack.enter_context(DnnRun(mission, route, bus, out))
             if stage.not_learned:
                 console.print(f"[yellow]not deciding with a learned policy[/]: "
-                              f"{stage.not_learned}", highlight=False)
+                              f"{escape(stage.not_learned)}", highlight=False)
         if processes:
             opts = stack.enter_context(_vehicle_processes(mission, opts, stage))
         record = asyncio.run(_fly(mission, route, opts, console, stage))
@@ -167,7 +168,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         f"{report['flown_distance_m'] / 1000:.3f} km of {report['planned_distance_m'] / 1000:.3f}"
         f" km planned; {duration if duration is None else f'{duration:.1f}'} s simulated in "
         f"{report['wall_s']:.1f} s" + (" (interrupted)" if report["interrupted"] else ""),
-        highlight=False)
+        highlight=False, markup=False)
     if "dnn" in report:
         d = report["dnn"]
         wall, aoi = d["latency_wall_mean_s"], d["aoi_model_mean_s"]
@@ -177,9 +178,9 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             f"{d['completed']}/{d['tasks']} tasks completed, {d['reassigned']} reassigned, "
             f"{d['lost']} lost; wall latency mean "
             f"{'-' if wall is None else f'{wall * 1000:.0f} ms'}, modelled AoI mean "
-            f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False)
+            f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False, markup=False)
     console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan (plan.json, "
-                  "route.png, mission.plan, mission.waypoints)", highlight=False)
+                  "route.png, mission.plan, mission.waypoints)", highlight=False, markup=False)
 
 
 @contextlib.contextmanager

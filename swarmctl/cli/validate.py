@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 from rich.console import Console
+from rich.markup import escape
 
 
 @click.command("validate")
@@ -17,8 +18,9 @@ def validate(file: Path) -> None:
     mission = load_mission(file)
     total = sum(t.task_gb for t in mission.targets)
     Console().print(
-        f"[green]ok[/] {file}: '{mission.name}', {len(mission.targets)} targets "
-        f"({total:.1f} GB), {mission.swarm.vehicles} vehicles, planner {mission.planner.method}",
+        f"[green]ok[/] {escape(str(file))}: '{escape(mission.name)}', "
+        f"{len(mission.targets)} targets ({total:.1f} GB), {mission.swarm.vehicles} vehicles, "
+        f"planner {mission.planner.method}",
         highlight=False,
     )
 
