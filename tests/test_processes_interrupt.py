@@ -44,24 +44,36 @@ def _running(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def test_ctrl_c_lands_everyone_writes_the_report_and_reaps_every_vehicle(
-        tmp_path: Path) -> None:
-    mission, out = tmp_path / "m.yaml", tmp_path / "out"
-    mission.write_text(MISSION)
-    # Its own process group, as a shell gives a foreground job: Ctrl-C is SIGINT to the group.
+def _start(mission: Path, out: Path) -> tuple[subprocess.Popen[str], set[int]]:
+    """A `swarmctl run --processes` flying, once its leader has reached target A, and its
+    vehicle processes. Its own process group, as a shell gives a foreground job."""
     proc = subprocess.Popen([sys.executable, "-m", "swarmctl", "run", str(mission),
                              "--processes", "--speedup", "5", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "COLUMNS": "200"}, start_new_session=True)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if "leader reached A" in line:
+            break
+    vehicles = _children(proc.pid)
+    assert len(vehicles) == 3 and all(_running(p) for p in vehicles)
+    time.sleep(0.3)  # the target's DNN tasks are in flight on the vehicle processes
+    return proc, vehicles
+
+
+@pytest.mark.parametrize("stop", ["ctrl-c", "sigterm"])
+def test_ctrl_c_or_sigterm_lands_everyone_writes_the_report_and_reaps_every_vehicle(
+        tmp_path: Path, stop: str) -> None:
+    """Ctrl-C is SIGINT to the process group; SIGTERM (issue 17, case 7: it exited 143 at
+    once, wrote no report and left 4 vehicle processes running) goes to the run alone."""
+    mission, out = tmp_path / "m.yaml", tmp_path / "out"
+    mission.write_text(MISSION)
+    proc, vehicles = _start(mission, out)
     try:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            if "leader reached A" in line:
-                break
-        vehicles = _children(proc.pid)
-        assert len(vehicles) == 3 and all(_running(p) for p in vehicles)
-        time.sleep(0.3)  # the target's DNN tasks are in flight on the vehicle processes
-        os.killpg(proc.pid, signal.SIGINT)
+        if stop == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:
@@ -78,3 +90,22 @@ def test_ctrl_c_lands_everyone_writes_the_report_and_reaps_every_vehicle(
     assert report["dnn"]["tasks"] >= 2
     assert report["dnn"]["completed"] + report["dnn"]["lost"] == report["dnn"]["tasks"]
     assert not [p for p in vehicles if _running(p)]
+
+
+def test_vehicle_processes_die_with_a_run_killed_outright(tmp_path: Path) -> None:
+    """SIGKILL gives the run no chance to stop its vehicles: they die with it (the kernel's
+    parent-death signal), instead of flying on with PPID 1."""
+    mission, out = tmp_path / "m.yaml", tmp_path / "out"
+    mission.write_text(MISSION)
+    proc, vehicles = _start(mission, out)
+    try:
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(_running(p) for p in vehicles):
+            time.sleep(0.2)
+        assert not [p for p in vehicles if _running(p)]
+    finally:
+        for p in vehicles:
+            if _running(p):
+                os.kill(p, signal.SIGKILL)

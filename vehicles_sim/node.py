@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -41,6 +42,22 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def die_with_parent() -> None:
+    """Ask Linux for SIGTERM when the process that started this one dies (even by SIGKILL),
+    so a vehicle never outlives its `swarmctl run`; then check the parent is still there
+    (it may have died before the request). Elsewhere a no-op."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    parent = os.getppid()
+    libc = ctypes.CDLL(None, use_errno=True)
+    pr_set_pdeathsig = 1
+    libc.prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:
+        sys.exit(0)
+
+
 def main(argv: list[str] | None = None) -> None:
     from vehicles_sim import runner
     from vehicles_sim.bus.config import client_config, peer_config
@@ -49,6 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
 
     args = _parser().parse_args(argv)
+    die_with_parent()
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format=f"vehicle {args.index}: %(levelname)s %(message)s")
     lat, lon, alt = runner.parse_home(args.home)

@@ -33,6 +33,15 @@ def _route(mission: Any, route_file: Path | None) -> Any:
     return import_route(route_file, mission) if route_file else plan(mission)
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM outside the flight (planning, starting vehicles): unwind as Ctrl-C does, so
+    the vehicle processes are stopped on the way out instead of left behind."""
+    raise KeyboardInterrupt
+
+
 async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any = None) -> Any:
     """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up.
 
@@ -50,7 +59,8 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
             main.cancel()
         stop.set()
 
-    loop.add_signal_handler(signal.SIGINT, on_sigint)
+    for sig in STOP_SIGNALS:  # SIGTERM (a service manager, kill) stops the run as Ctrl-C does
+        loop.add_signal_handler(sig, on_sigint)
     views: list[LiveView] = []
 
     async def refresh() -> None:
@@ -81,7 +91,9 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
         return record
     finally:
         refresher.cancel()
-        loop.remove_signal_handler(signal.SIGINT)
+        for sig in STOP_SIGNALS:
+            loop.remove_signal_handler(sig)
+        signal.signal(signal.SIGTERM, _terminate_as_interrupt)  # removal left the default
         for view in views:
             view.__exit__(None, None, None)
 
@@ -129,6 +141,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     from swarmctl.plan_outputs import write_plan_outputs
     from swarmctl.planner.routes import plan
 
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     mission = load_mission(file)
     t0 = time.perf_counter()
     route = _route(mission, route_file)
