@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import stat
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -18,6 +19,10 @@ from swarmctl.errors import MissionFileError
 from swarmctl.geo import geodetic_to_enu
 
 MAX_TARGETS = 5000
+MAX_MISSION_BYTES = 8 * 1024 * 1024
+"""Largest mission file read: 5 000 targets take about 0.4 MB."""
+MAX_ALIASES = 16
+"""Alias uses allowed: L levels of k aliases expand a value k^L times, at most ~340x here."""
 """More targets than any planner here can order in seconds: refused rather than hanging."""
 
 GB = 1e9
@@ -167,13 +172,25 @@ class Mission(_Strict):
 
 
 def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file, raising MissionFileError (never anything else)."""
+    """Read and validate a mission file, raising MissionFileError (never anything else).
+
+    Only a regular file of at most `MAX_MISSION_BYTES` is read: a FIFO or a device would
+    hang or fill memory before the parser could say no."""
     path = Path(path)
     name = str(path)
     try:
-        raw = path.read_bytes()
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            raise MissionFileError(name, "not a regular file")
+        if info.st_size > MAX_MISSION_BYTES:
+            raise MissionFileError(name, f"{info.st_size} bytes; a mission file holds at most "
+                                         f"{MAX_MISSION_BYTES}")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_MISSION_BYTES + 1)
     except OSError as exc:
         raise MissionFileError(name, f"cannot read file ({exc.strerror or exc})") from None
+    if len(raw) > MAX_MISSION_BYTES:
+        raise MissionFileError(name, f"more than {MAX_MISSION_BYTES} bytes")
     return parse_mission(raw, name)
 
 
@@ -181,11 +198,32 @@ _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 """libyaml's safe loader where PyYAML has it (10x faster on files with thousands of targets)."""
 
 
-def _refuse_duplicate_keys(root: yaml.Node, name: str) -> None:
-    """YAML lets a later key silently replace an earlier one; a mission file must not."""
-    stack = [root]
+def _check_nodes(root: yaml.Node, name: str) -> None:
+    """Refuse what YAML allows and a mission file must not: a later key silently replacing
+    an earlier one, an alias inside its own anchor (a cycle: `targets: &a [*a]`), and more
+    than `MAX_ALIASES` alias uses (each one copies its anchor's value, so a few nested ones
+    grow a small file exponentially: the "billion laughs"). Every node is visited once."""
+    on_path: set[int] = set()
+    done: set[int] = set()
+    aliases = 0
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
     while stack:
-        node = stack.pop()
+        node, leaving = stack.pop()
+        if leaving:
+            on_path.discard(id(node))
+            done.add(id(node))
+            continue
+        if id(node) in on_path:
+            raise MissionFileError(name, "an alias refers to its own anchor (recursive)",
+                                   line=node.start_mark.line + 1)
+        if id(node) in done:
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                raise MissionFileError(name, f"more than {MAX_ALIASES} alias uses",
+                                       line=node.start_mark.line + 1)
+            continue
+        on_path.add(id(node))
+        stack.append((node, True))
         if isinstance(node, yaml.MappingNode):
             seen: set[str] = set()
             for key, value in node.value:
@@ -194,9 +232,9 @@ def _refuse_duplicate_keys(root: yaml.Node, name: str) -> None:
                         raise MissionFileError(name, f"duplicate key '{key.value}'",
                                                line=key.start_mark.line + 1)
                     seen.add(key.value)
-                stack.append(value)
+                stack.append((value, False))
         elif isinstance(node, yaml.SequenceNode):
-            stack.extend(node.value)
+            stack.extend((child, False) for child in node.value)
 
 
 def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
@@ -212,7 +250,7 @@ def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
     try:
         node = loader.get_single_node()
         if node is not None:
-            _refuse_duplicate_keys(node, name)
+            _check_nodes(node, name)
         data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)

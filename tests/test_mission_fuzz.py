@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swarmctl.errors import MissionFileError
-from swarmctl.mission import MAX_TARGETS, Mission, parse_mission
+from swarmctl.mission import MAX_MISSION_BYTES, MAX_TARGETS, Mission, load_mission, parse_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 NAME = "broken.yaml"
@@ -152,7 +153,13 @@ HAND_BROKEN: list[tuple[str, str | bytes, str]] = [
      "duplicate key 'k'"),
     ("alias bomb", "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a]\n"
      "c: &c [*b, *b, *b, *b, *b, *b, *b, *b]\nd: &d [*c, *c, *c, *c, *c, *c, *c, *c]\n"
-     "name: [*d, *d, *d, *d, *d, *d, *d, *d]\n", "field 'name'"),
+     "name: [*d, *d, *d, *d, *d, *d, *d, *d]\n", "more than 16 alias uses"),
+    # Issue 17, case 8: these looped in the duplicate-key walk, or ran 16 s of CPU.
+    ("recursive anchor", "targets: &a [*a]\n", "refers to its own anchor"),
+    ("recursive mapping", "swarm: &s {inner: *s}\n", "refers to its own anchor"),
+    ("billion laughs", "l0: &l0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
+        f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]\n" for i in range(1, 9)),
+     "more than 16 alias uses"),
 ]
 
 
@@ -203,3 +210,25 @@ def test_sample_through_the_real_cli(tmp_path: Path) -> None:
         assert res.returncode == 2, res.stdout
         assert "Traceback" not in res.stderr
         assert str(path) in res.stderr and len(res.stderr.strip().splitlines()) <= 2
+
+
+def test_a_few_aliases_are_still_a_mission() -> None:
+    text = yaml.safe_dump(VALID).replace("task_gb: 35.0", "task_gb: &size 35.0", 1)
+    text = text.replace("task_gb: 0.0", "task_gb: *size")
+    assert "*size" in text
+    mission = parse_mission(text)
+    assert [t.task_gb for t in mission.targets] == [35.0, 35.0]
+
+
+def test_only_a_regular_file_of_bounded_size_is_read(tmp_path: Path) -> None:
+    """Issue 17, case 8: a FIFO as the mission hung, /dev/zero ran out of memory."""
+    fifo = tmp_path / "mission.fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(MissionFileError, match="not a regular file"):
+        load_mission(fifo)
+    with pytest.raises(MissionFileError, match="not a regular file"):
+        load_mission("/dev/zero")
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"#" * (MAX_MISSION_BYTES + 1))
+    with pytest.raises(MissionFileError, match="a mission file holds at most"):
+        load_mission(big)
