@@ -93,3 +93,22 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path) -> None:
     assert "Traceback" not in missing.stderr
     bad_speed = _run("run", str(tmp_path / "x.yaml"), "--speedup", "500")
     assert bad_speed.returncode == 2
+
+
+def test_a_second_run_on_an_out_directory_in_use_is_refused(tmp_path: Path) -> None:
+    """Issue 17, case 7: two runs with the same --out both exited 0 and overwrote each
+    other's report. The first run holds a lock there; here the test holds it, as a first
+    run would, and the run is refused before anything is written."""
+    import fcntl
+
+    mission, out = tmp_path / "m.yaml", tmp_path / "out"
+    mission.write_text(MISSION)
+    out.mkdir()
+    with (out / ".swarmctl-run.lock").open("a+") as held:
+        held.write("pid 12345\n")
+        held.flush()
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        done = _run("run", str(mission), "--out", str(out), "--no-dnn")
+    assert done.returncode == 2, done.stderr
+    assert "another swarmctl run (pid 12345) is writing there" in " ".join(done.stderr.split())
+    assert not (out / "plan.json").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import os
 import signal
 import sys
 import time
@@ -34,6 +35,28 @@ def _route(mission: Any, route_file: Path | None) -> Any:
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+OUT_LOCK = ".swarmctl-run.lock"
+
+
+def _hold_out_dir(out: Path) -> Any:
+    """An exclusive lock on `out` for this run (flock on a file in it, released when the
+    process ends however it ends): a second run on the same --out is refused instead of
+    both writing the same report."""
+    import fcntl
+
+    fh = (out / OUT_LOCK).open("a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        holder = fh.read().strip() or "another process"
+        fh.close()
+        raise UserError(f"{out}: another swarmctl run ({holder}) is writing there; pick "
+                        "another --out or wait for it") from None
+    fh.truncate(0)
+    fh.write(f"pid {os.getpid()}\n")
+    fh.flush()
+    return fh
 
 
 def _terminate_as_interrupt(signum: int, frame: Any) -> None:
@@ -148,38 +171,52 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     planner_s = time.perf_counter() - t0
     try:
         out.mkdir(parents=True, exist_ok=True)
-        write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s)
+        lock = _hold_out_dir(out)
     except OSError as exc:
         raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
-    console = Console()
-    if processes and attach:
-        raise UserError("--processes starts the vehicles, --attach flies running ones: pick one")
-    opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
-                      battery_wh=battery_wh, tlog=out / "flight.tlog")
-    with contextlib.ExitStack() as stack:
-        stage = None
-        if dnn and mission.bus.tasks_per_target:
-            from swarmctl.dnn_run import DEFAULT_POLICY, BusOptions, DnnRun
+    try:
+        try:
+            write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s)
+        except OSError as exc:
+            raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
+        console = Console()
+        if processes and attach:
+            raise UserError("--processes starts the vehicles, --attach flies running ones: "
+                            "pick one")
+        opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
+                          battery_wh=battery_wh, tlog=out / "flight.tlog")
+        with contextlib.ExitStack() as stack:
+            stage = None
+            if dnn and mission.bus.tasks_per_target:
+                from swarmctl.dnn_run import DEFAULT_POLICY, BusOptions, DnnRun
 
-            bus = BusOptions(connect=connect or mission.bus.connect,
-                             policy=policy or DEFAULT_POLICY, policy_key=policy_key,
-                             processes=processes)
-            stage = stack.enter_context(DnnRun(mission, route, bus, out))
-            if stage.not_learned:
-                console.print(f"[yellow]not deciding with a learned policy[/]: "
-                              f"{escape(stage.not_learned)}", highlight=False)
-        if processes:
-            opts = stack.enter_context(_vehicle_processes(mission, opts, stage))
-        record = asyncio.run(_fly(mission, route, opts, console, stage))
-    report = write_outputs(out, record, speedup)
+                bus = BusOptions(connect=connect or mission.bus.connect,
+                                 policy=policy or DEFAULT_POLICY, policy_key=policy_key,
+                                 processes=processes)
+                stage = stack.enter_context(DnnRun(mission, route, bus, out))
+                if stage.not_learned:
+                    console.print(f"[yellow]not deciding with a learned policy[/]: "
+                                  f"{escape(stage.not_learned)}", highlight=False)
+            if processes:
+                opts = stack.enter_context(_vehicle_processes(mission, opts, stage))
+            record = asyncio.run(_fly(mission, route, opts, console, stage))
+        report = write_outputs(out, record, speedup)
+        _print_summary(console, mission.name, report, out)
+    finally:
+        lock.close()
+
+def _print_summary(console: Console, name: str, report: dict[str, Any], out: Path) -> None:
+    """The run's closing lines: flight, DNN tasks, where the outputs are (user text is not
+    markup)."""
     done = sum(v["status"] == "completed" for v in report["vehicles"].values())
     reached = sum(t["reached_s"] is not None for t in report["targets"])
     duration = report["duration_s"]
+    simulated = "-" if duration is None else f"{duration:.1f}"
     console.print(
-        f"{mission.name}: {done}/{len(report['vehicles'])} vehicles completed, "
+        f"{name}: {done}/{len(report['vehicles'])} vehicles completed, "
         f"{reached}/{len(report['targets'])} targets reached; flown "
-        f"{report['flown_distance_m'] / 1000:.3f} km of {report['planned_distance_m'] / 1000:.3f}"
-        f" km planned; {duration if duration is None else f'{duration:.1f}'} s simulated in "
+        f"{report['flown_distance_m'] / 1000:.3f} km of "
+        f"{report['planned_distance_m'] / 1000:.3f} km planned; {simulated} s simulated in "
         f"{report['wall_s']:.1f} s" + (" (interrupted)" if report["interrupted"] else ""),
         highlight=False, markup=False)
     if "dnn" in report:
@@ -192,8 +229,9 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             f"{d['lost']} lost; wall latency mean "
             f"{'-' if wall is None else f'{wall * 1000:.0f} ms'}, modelled AoI mean "
             f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False, markup=False)
-    console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan (plan.json, "
-                  "route.png, mission.plan, mission.waypoints)", highlight=False, markup=False)
+    console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan "
+                  "(plan.json, route.png, mission.plan, mission.waypoints)", highlight=False,
+                  markup=False)
 
 
 @contextlib.contextmanager
