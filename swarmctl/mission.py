@@ -19,11 +19,11 @@ from swarmctl.errors import MissionFileError
 from swarmctl.geo import geodetic_to_enu
 
 MAX_TARGETS = 5000
+"""More targets than any planner here can order in seconds: refused rather than hanging."""
 MAX_MISSION_BYTES = 8 * 1024 * 1024
 """Largest mission file read: 5 000 targets take about 0.4 MB."""
 MAX_ALIASES = 16
 """Alias uses allowed: L levels of k aliases expand a value k^L times, at most ~340x here."""
-"""More targets than any planner here can order in seconds: refused rather than hanging."""
 
 GB = 1e9
 """Task sizes are decimal gigabytes (the paper's 'GB'), 1e9 bytes."""

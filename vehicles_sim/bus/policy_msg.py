@@ -139,9 +139,10 @@ def verify(
     key: bytes,
     obs_shape: tuple[int, ...],
     act_shape: tuple[int, ...],
-    architecture: str | None = None,
+    architecture: str | tuple[str, ...] | None = None,
 ) -> PolicyMessage:
     """Check signature, then the interface the vehicle runs; `PolicyRejected` says why not.
+    `architecture` is the one the vehicle runs, or the several it can build.
 
     The signature is checked before anything in the message is trusted, so a forged
     metadata block is reported as a bad signature, not as a shape mismatch.
@@ -161,9 +162,10 @@ def verify(
     if not hmac.compare_digest(mac, hmac.digest(key, signed, "sha256")):
         raise PolicyRejected("bad-signature", "HMAC-SHA256 does not match (tampered or wrong key)")
     meta = _meta(signed[_PREFIX.size : _PREFIX.size + meta_len])
-    if architecture is not None and meta.architecture != architecture:
+    runs = (architecture,) if isinstance(architecture, str) else architecture
+    if runs is not None and meta.architecture not in runs:
         raise PolicyRejected("architecture-mismatch",
-                             f"{meta.architecture!r}, this vehicle runs {architecture!r}")
+                             f"{meta.architecture!r}, this vehicle runs {' or '.join(runs)}")
     if meta.obs_shape != tuple(obs_shape) or meta.act_shape != tuple(act_shape):
         raise PolicyRejected("shape-mismatch",
                              f"observation {meta.obs_shape} / action {meta.act_shape}, this "

@@ -35,10 +35,9 @@ log = logging.getLogger(__name__)
 NO_KEY = "no-key"
 """Ack reason of a vehicle started without a policy key: it cannot check any signature."""
 BUILD_FAILED = "bad-policy"
-ARCHITECTURE_UNKNOWN = "architecture-mismatch"
+"""Ack reason when verified weights do not load into the actor they describe."""
 ARCHITECTURES = get_args(ActorKind)
 """The actor kinds `policies.checkpoint.build_actor` can rebuild."""
-"""Ack reason when verified weights do not load into the actor they describe."""
 
 
 def status_key(run: str, vehicle: int) -> str:
@@ -80,12 +79,8 @@ class PolicyAgent:
         try:
             if self._key is None:
                 raise PolicyRejected(NO_KEY, "this vehicle was started without a policy key")
-            msg = verify(data, self._key, *self._shapes)
+            msg = verify(data, self._key, *self._shapes, architecture=ARCHITECTURES)
             pushed = msg.meta.version
-            if msg.meta.architecture not in ARCHITECTURES:
-                raise PolicyRejected(ARCHITECTURE_UNKNOWN,
-                                     f"{msg.meta.architecture!r}; this vehicle builds "
-                                     f"{', '.join(ARCHITECTURES)} actors")
             if msg.meta.version != self.slot.version:
                 try:
                     policy = self._build(msg.weights, msg.meta.architecture)
