@@ -16,8 +16,8 @@ from policies.env.decision import StageTable, execute
 from policies.env.swarm_env import SwarmEnv
 from policies.oracle import greedy, solve
 from policies.pipeline import decode_without_weights
-from policies.search import beam_search
-from policies.set_actor import SetConfig, SetPolicy, make_scorer
+from policies.search import DEFAULT_BUDGET_S, beam_search
+from policies.set_actor import PRIOR_COLUMN, decode_tokens
 
 
 class _StatePolicy:
@@ -62,18 +62,14 @@ class SetPriorPolicy(_StatePolicy):
     the look-ahead's estimate 0 over the step's tokens (`policies.set_actor`), the share of
     `gdm-set` and `mlp-set` that needs no training."""
 
-    def __init__(self, env: SwarmEnv) -> None:
-        super().__init__(env)
-        self._prior = SetPolicy(make_scorer(SetConfig(actor="mlp", hidden=4)))
-
     def choose(self) -> Assignment:
-        return self._prior.choose(self.env.decision)
+        return decode_tokens(self.env.decision, lambda tokens: tokens[:, PRIOR_COLUMN])
 
 
 class SearchPolicy(_StatePolicy):
     """The anytime beam search (`policies.search`) with a wall-clock budget per decision."""
 
-    def __init__(self, env: SwarmEnv, budget_s: float = 0.002) -> None:
+    def __init__(self, env: SwarmEnv, budget_s: float = DEFAULT_BUDGET_S) -> None:
         super().__init__(env)
         self.budget_s = budget_s
 

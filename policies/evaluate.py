@@ -29,10 +29,6 @@ from policies.train import EnvSpec
 METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set", "greedy",
            "best-single", "decoder-only", "set-prior", "search", "search-100x", "oracle")
 """The methods of `swarmctl eval --against all`, in table order."""
-ORACLE_MAX_UAVS = 12
-"""The largest swarm the exact oracle is run for in an evaluation (its dynamic programme
-grows as 2^(N-1): ~30 ms at N = 12, 0.6 s at 16, 12 s and 2 GB at 20, docs/learning.md);
-beyond it `search-100x` is the reference."""
 
 PolicyFactory = Callable[[Any], Any]
 """env -> Policy (baselines read the env's exact state; learned policies ignore it)."""

@@ -28,6 +28,11 @@ from policies.env.decision import (
     terminal_constant,
 )
 
+ORACLE_MAX_UAVS = 12
+"""The largest swarm the DP is run for as a reference or a teacher: its value table grows
+as 2^(N-1) (11 ms a decision at N = 12, 0.2 s at 16, 8 s and 4.4 GB at 20,
+docs/learning.md); beyond it the beam search (`policies.search`) takes its place."""
+
 
 @dataclass(frozen=True)
 class OracleResult:

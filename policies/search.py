@@ -31,6 +31,9 @@ from policies.pipeline import (
     terminal_constants,
 )
 
+DEFAULT_BUDGET_S = 0.002
+"""A decision's budget where none is given: what a learned policy's decision takes."""
+
 
 @dataclass(frozen=True)
 class SearchResult:

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from policies.checkpoint import POLICY_META, POLICY_WEIGHTS
 from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import DecisionState
 from policies.pipeline import (
@@ -45,8 +46,6 @@ from policies.pipeline import (
 )
 
 ENTRY_FEATURES = 22
-META_FILE = "policy.json"
-WEIGHTS_FILE = "policy.safetensors"
 KIND = "set-actor"
 """`policy.json`'s `kind` for these checkpoints (the fixed-size ones have none)."""
 
@@ -268,25 +267,32 @@ def save_set_policy(directory: Path, scorer: nn.Module, config: SetConfig, algo:
 
     directory.mkdir(parents=True, exist_ok=True)
     save_file({k: v.contiguous() for k, v in scorer.state_dict().items()},
-              directory / WEIGHTS_FILE)
+              directory / POLICY_WEIGHTS)
     meta = {"kind": KIND, "algo": algo, "config": asdict(config), "made_by": made_by,
             "features": ENTRY_FEATURES, **(extra or {})}
-    (directory / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
+    (directory / POLICY_META).write_text(json.dumps(meta, indent=1) + "\n")
+
+
+def _set_meta(directory: Path) -> dict[str, Any] | None:
+    """The `policy.json` of a set policy in `directory`, or None if it holds none."""
+    try:
+        meta = json.loads((directory / POLICY_META).read_text())
+    except (OSError, ValueError):
+        return None
+    return meta if isinstance(meta, dict) and meta.get("kind") == KIND else None
 
 
 def is_set_policy(directory: Path) -> bool:
-    try:
-        return json.loads((directory / META_FILE).read_text()).get("kind") == KIND
-    except (OSError, ValueError, AttributeError):
-        return False
+    return _set_meta(directory) is not None
 
 
 def set_policy_exact_up_to(directory: Path) -> int | None:
     """The largest N whose states the set policy in `directory` learnt from the exact
     oracle (its teacher's `oracle_max_uavs`), or None if `directory` holds no set policy."""
-    if not is_set_policy(directory):
+    meta = _set_meta(directory)
+    if meta is None:
         return None
-    teacher = json.loads((directory / META_FILE).read_text()).get("teacher", {})
+    teacher = meta.get("teacher", {})
     sizes = [n for n in teacher.get("sizes", []) if n <= teacher.get("oracle_max_uavs", 0)]
     return max(sizes, default=None)
 
@@ -294,10 +300,9 @@ def set_policy_exact_up_to(directory: Path) -> int | None:
 def load_set_policy(directory: Path) -> SetPolicy:
     from safetensors.torch import load_file
 
-    meta = json.loads((directory / META_FILE).read_text())
-    if meta.get("kind") != KIND or meta.get("features") != ENTRY_FEATURES:
+    meta = _set_meta(directory)
+    if meta is None or meta.get("features") != ENTRY_FEATURES:
         raise ValueError(f"{directory}: not a set-actor policy of {ENTRY_FEATURES} features")
-    config = SetConfig(**meta["config"])
-    scorer = make_scorer(config)
-    scorer.load_state_dict(load_file(directory / WEIGHTS_FILE))
+    scorer = make_scorer(SetConfig(**meta["config"]))
+    scorer.load_state_dict(load_file(directory / POLICY_WEIGHTS))
     return SetPolicy(scorer, name=meta["algo"])

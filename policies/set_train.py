@@ -23,7 +23,7 @@ import torch
 
 from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import DecisionState, StageTable, stage_path
-from policies.oracle import solve
+from policies.oracle import ORACLE_MAX_UAVS, solve
 from policies.pipeline import Step, advance, lookahead, terminal_constants
 from policies.search import beam_search
 from policies.set_actor import ENTRY_FEATURES, SetConfig, TokenDiffusion, make_scorer, step_tokens
@@ -40,7 +40,7 @@ def train_seed(seed: int, k: int) -> int:
 class TeacherSpec:
     sizes: tuple[int, ...] = (2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 16, 24, 32)
     models: tuple[tuple[str, int], ...] = MODELS
-    oracle_max_uavs: int = 12
+    oracle_max_uavs: int = ORACLE_MAX_UAVS
     search_width: int = 32
     """The beam search's widest pass beyond `oracle_max_uavs`: a width, not a time budget,
     so that the labels (and a seeded training run) repeat whatever the machine's load."""
@@ -72,7 +72,8 @@ def teacher_steps(state: DecisionState, assignment: Assignment
 def collect(spec: TeacherSpec, decisions: int, seed: int,
             on_decision: Callable[[int], None] | None = None
             ) -> list[tuple[np.ndarray, int]]:
-    """The teacher's steps on `decisions` states, cycling through sizes and models."""
+    """The teacher's steps on `decisions` states, each at a size and model drawn at
+    random (seeded) from the spec's."""
     from policies.train import EnvSpec
 
     envs: dict[tuple[int, str, int], object] = {}

@@ -104,8 +104,9 @@ def make_policy(name: str, env: Any) -> PolicyChoice:
         name = shipped
     if name in BASELINES:
         return PolicyChoice(BASELINES[name](env), name, f"--policy {name} is a baseline")
-    if is_set_policy(resolve_policy_dir(name)):
-        return PolicyChoice(load_set_policy(resolve_policy_dir(name)).bound(env), name)
+    directory = resolve_policy_dir(name)
+    if is_set_policy(directory):
+        return PolicyChoice(load_set_policy(directory).bound(env), name)
     try:
         meta = read_policy_meta(name)
     except FileNotFoundError as exc:

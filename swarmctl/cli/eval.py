@@ -9,6 +9,7 @@ from typing import Any
 import click
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from swarmctl.errors import UserError
@@ -21,7 +22,6 @@ METHOD_NAMES = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set",
                 "greedy", "best-single", "decoder-only", "set-prior", "search", "search-100x",
                 "oracle")
 """`policies.evaluate.METHODS`, restated for the help text without importing torch."""
-DEFAULT_SEARCH_S = 0.002
 
 
 def policy_dirs(name: str | Path) -> list[Path]:
@@ -99,15 +99,8 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
     from dataclasses import replace
 
     from policies.checkpoint import read_policy_meta
-    from policies.evaluate import (
-        METHODS,
-        ORACLE_MAX_UAVS,
-        plot_curves,
-        plot_task_size,
-        score_states,
-        summarise,
-    )
-    from policies.torch_state import torch_settings
+    from policies.evaluate import METHODS, plot_curves, plot_task_size, summarise
+    from policies.oracle import ORACLE_MAX_UAVS
     from policies.train import EnvSpec
 
     wanted = list(METHODS) if against == "all" else [m.strip() for m in against.split(",")]
@@ -170,8 +163,7 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
                 break
     wanted = [m for m in METHODS
               if (m in wanted or m == reference) and m not in unavailable]
-    results, budget_s = _score(wanted, dirs, spec, states, seed, search_ms, torch_settings,
-                               score_states)
+    results, budget_s = _score(wanted, dirs, spec, states, seed, search_ms)
     summary = summarise(results, seed, reference=reference,
                         baseline="decoder-only" if "decoder-only" in results else None)
     report = {"states": states, "seed": seed, "n_uavs": spec.n_uavs,
@@ -199,13 +191,13 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
 
 
 def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: int, seed: int,
-           search_ms: float | None, torch_settings: Any, score_states: Any
-           ) -> tuple[dict[str, Any], float | None]:
+           search_ms: float | None) -> tuple[dict[str, Any], float | None]:
     """Every wanted method's scores on one thread; the searches last, since their budget is
     the GDM-MADDPG policy's measured decision time unless `search_ms` gives it."""
-    import numpy as np
-
     from policies.baselines import BASELINES, SearchPolicy
+    from policies.evaluate import METHODS, score_states
+    from policies.search import DEFAULT_BUDGET_S
+    from policies.torch_state import torch_settings
 
     first = {m: ([learned_factory(d) for d in dirs[m]] if m in LEARNED else [BASELINES[m]])
              for m in wanted if m not in SEARCHES}
@@ -220,13 +212,11 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
             budget_s = float(np.median(np.concatenate(
                 [r.decision_s for r in results["gdm-maddpg"]])))
         else:
-            budget_s = DEFAULT_SEARCH_S
+            budget_s = DEFAULT_BUDGET_S
         factor = {"search": 1.0, "search-100x": 100.0}
         results.update(score_states(
             {m: [lambda env, b=factor[m] * budget_s: SearchPolicy(env, b)] for m in searches},
             spec, states, seed))
-    from policies.evaluate import METHODS
-
     return {m: results[m] for m in METHODS if m in results}, budget_s
 
 
@@ -255,7 +245,7 @@ def _print_table(report: dict[str, Any], summary: dict[str, Any], experts: dict[
         console.print(f"search: {report['search_budget_ms']:.2f} ms a decision, search-100x: "
                       f"100x that", highlight=False)
     for m, why in report["unavailable"].items():
-        console.print(f"[yellow]{m} not evaluated[/]: {why}", highlight=False)
+        console.print(f"[yellow]{m} not evaluated[/]: {escape(why)}", highlight=False)
     console.print(f"wrote {out / 'eval.json'} and plots in {out}", highlight=False)
 
 

@@ -176,12 +176,9 @@ def oracle(states: int, timing: int, steps: int, growth: str, as_json: bool) -> 
     for name, value in (("--states", states), ("--timing", timing), ("--steps", steps)):
         if value < 1:
             raise UserError(f"{name} must be at least 1, got {value}")
-    try:
-        sizes = [int(x) for x in growth.split(",") if x.strip()]
-    except ValueError:
-        raise UserError(f"--growth {growth}: a comma list of swarm sizes") from None
-    if any(not 2 <= n <= 24 for n in sizes):
-        raise UserError(f"--growth {growth}: sizes from 2 to 24")
+    from swarmctl.cli.train_set import parse_sizes
+
+    sizes = list(parse_sizes(growth, "--growth", high=24)) if growth.strip() else []
     result = {
         "oracle_timing": oracle_timing(timing),
         "baselines": baselines_vs_oracle(states),

@@ -205,6 +205,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     finally:
         lock.close()
 
+
 def _print_summary(console: Console, name: str, report: dict[str, Any], out: Path) -> None:
     """The run's closing lines: flight, DNN tasks, where the outputs are (user text is not
     markup)."""

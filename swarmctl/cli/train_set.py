@@ -19,13 +19,14 @@ ALGOS = {"gdm-set": "diffusion", "mlp-set": "mlp"}
 LOG_NAME = "fit.csv"
 
 
-def parse_sizes(text: str) -> tuple[int, ...]:
+def parse_sizes(text: str, option: str = "--sizes", high: int = 64) -> tuple[int, ...]:
+    """A comma list of swarm sizes from 2 to `high`, as `option` takes them."""
     try:
         sizes = tuple(int(x) for x in text.split(",") if x.strip())
     except ValueError:
-        raise UserError(f"--sizes {text}: a comma list of swarm sizes") from None
-    if not sizes or any(not 2 <= n <= 64 for n in sizes):
-        raise UserError(f"--sizes {text}: swarm sizes from 2 to 64")
+        raise UserError(f"{option} {text}: a comma list of swarm sizes") from None
+    if not sizes or any(not 2 <= n <= high for n in sizes):
+        raise UserError(f"{option} {text}: swarm sizes from 2 to {high}")
     return sizes
 
 
