@@ -20,16 +20,23 @@ from swarmctl.geo import geodetic_to_enu
 
 MAX_TARGETS = 5000
 """More targets than any planner here can order in seconds: refused rather than hanging."""
-MAX_MISSION_BYTES = 8 * 1024 * 1024
-"""Largest mission file read: 5 000 targets take about 0.4 MB."""
+MAX_MISSION_BYTES = 1024 * 1024
+"""Largest mission file read: 5 000 targets take about 0.4 MB. Parsing is what costs: libyaml
+builds its node tree at about 3 s a MiB here, so a file of the old 8 MiB cap took 38 s to be
+refused for its target count."""
+MAX_RANGE_M = 100_000.0
+"""Farthest a target may lie from the origin (straight-line distance). The planner measures
+in the flat east/north frame at the origin and the vehicles fly lat/lon waypoints; at 100 km
+the two disagree by about 12 m (the frame's error grows with the cube of the distance), and a
+target on the far side of the Earth has no place in that frame at all."""
+MAX_PLAN_CELLS = 10_000_000
+"""Largest restarts x targets: Algorithm 1 runs its restarts side by side in a few
+(restarts, W) integer arrays (80 MB each at this bound)."""
 MAX_ALIASES = 16
 """Alias uses allowed: L levels of k aliases expand a value k^L times, at most ~340x here."""
 
 GB = 1e9
 """Task sizes are decimal gigabytes (the paper's 'GB'), 1e9 bytes."""
-
-PositiveFloat = Annotated[float, Field(gt=0)]
-
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
@@ -38,7 +45,7 @@ class _Strict(BaseModel):
 class Origin(_Strict):
     lat: Annotated[float, Field(ge=-90, le=90)]
     lon: Annotated[float, Field(ge=-180, le=180)]
-    alt_m: float = 0.0
+    alt_m: Annotated[float, Field(ge=-500, le=9000)] = 0.0
     """Home altitude above the ellipsoid (AMSL as the vehicles report it)."""
 
 
@@ -50,7 +57,7 @@ class Swarm(_Strict):
     """N, the number of UAVs; the first (sysid 1) is the leader."""
     formation: Formation = "v"
     """Follower placement around the leader while flying the route."""
-    spacing_m: PositiveFloat = 30.0
+    spacing_m: Annotated[float, Field(ge=1, le=1000)] = 30.0
     """Distance between neighbouring vehicles in the formation."""
 
 
@@ -61,17 +68,17 @@ class Planner(_Strict):
     method: PlannerMethod = "randomized-greedy"
     k: Annotated[int, Field(ge=1, le=1000)] = 5
     """Number of random unvisited candidates scored at each step (Algorithm 1)."""
-    theta: Annotated[float, Field(ge=0)] = 0.5
+    theta: Annotated[float, Field(ge=0, le=1000)] = 0.5
     """Weight of distance in F = theta*D_total + rho*Delta_t (Eq. 25)."""
-    rho: Annotated[float, Field(ge=0)] = 0.5
+    rho: Annotated[float, Field(ge=0, le=1000)] = 0.5
     """Weight of the time slack Delta_t in F (Eq. 25)."""
-    processing_rate_gb_per_min: PositiveFloat = 10.0
+    processing_rate_gb_per_min: Annotated[float, Field(ge=0.001, le=1e6)] = 10.0
     """upsilon_q, the swarm's average processing rate (Table II: 10 GB/min)."""
     restarts: Annotated[int, Field(ge=1, le=100000)] = 64
     seed: Annotated[int, Field(ge=0)] = 1
     refine: bool = True
     """Apply 2-opt/Or-opt on F after the randomized greedy construction."""
-    time_limit_s: PositiveFloat = 2.0
+    time_limit_s: Annotated[float, Field(ge=0.01, le=3600)] = 2.0
     """Wall-clock budget of the reference solver."""
 
     @property
@@ -112,8 +119,8 @@ class Target(_Strict):
     id: Annotated[str, Field(min_length=1, max_length=64)]
     task_gb: Annotated[float, Field(ge=0, le=1e6)]
     """Data collected at the target, in GB (the paper's L_q)."""
-    east_m: float | None = None
-    north_m: float | None = None
+    east_m: Annotated[float, Field(ge=-MAX_RANGE_M, le=MAX_RANGE_M)] | None = None
+    north_m: Annotated[float, Field(ge=-MAX_RANGE_M, le=MAX_RANGE_M)] | None = None
     lat: Annotated[float, Field(ge=-90, le=90)] | None = None
     lon: Annotated[float, Field(ge=-180, le=180)] | None = None
 
@@ -139,9 +146,9 @@ class Mission(_Strict):
 
     name: Annotated[str, Field(min_length=1, max_length=128)]
     origin: Origin
-    altitude_m: Annotated[float, Field(gt=0, le=10000)]
+    altitude_m: Annotated[float, Field(ge=1, le=10000)]
     """Flight altitude relative to home."""
-    speed_mps: Annotated[float, Field(gt=0, le=100)]
+    speed_mps: Annotated[float, Field(ge=0.1, le=100)]
     """nu, cruise ground speed."""
     swarm: Swarm
     planner: Planner = Planner()
@@ -157,18 +164,30 @@ class Mission(_Strict):
             seen.add(t.id)
         return self
 
+    @model_validator(mode="after")
+    def _within_reach(self) -> Mission:
+        for t, (e, n, u) in zip(self.targets, self._enu(), strict=True):
+            away = math.sqrt(e * e + n * n + u * u)
+            if away > MAX_RANGE_M:
+                raise ValueError(f"target '{t.id}' is {away / 1000:.1f} km from the origin; at "
+                                 f"most {MAX_RANGE_M / 1000:.0f} km (docs/mission-files.md)")
+        cells = self.planner.restarts * len(self.targets)
+        if cells > MAX_PLAN_CELLS:
+            raise ValueError(f"planner.restarts x targets is {cells}; at most {MAX_PLAN_CELLS} "
+                             f"(at {len(self.targets)} targets, restarts up to "
+                             f"{MAX_PLAN_CELLS // len(self.targets)})")
+        return self
+
+    def _enu(self) -> list[tuple[float, float, float]]:
+        """(east, north, up) of every target in the origin's frame, at the origin's height."""
+        o = self.origin
+        return [(t.east_m, t.north_m, 0.0) if t.east_m is not None and t.north_m is not None
+                else geodetic_to_enu(t.lat, t.lon, o.alt_m, o.lat, o.lon, o.alt_m)  # type: ignore[arg-type]
+                for t in self.targets]
+
     def target_positions(self) -> list[tuple[float, float]]:
         """(east_m, north_m) of every target, in file order."""
-        out = []
-        for t in self.targets:
-            if t.east_m is not None and t.north_m is not None:
-                out.append((t.east_m, t.north_m))
-            else:
-                assert t.lat is not None and t.lon is not None
-                e, n, _ = geodetic_to_enu(t.lat, t.lon, self.origin.alt_m, self.origin.lat,
-                                          self.origin.lon, self.origin.alt_m)
-                out.append((e, n))
-        return out
+        return [(e, n) for e, n, _ in self._enu()]
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from swarmctl.geo import enu_to_geodetic
+from swarmctl.geo import ground_to_geodetic
 from swarmctl.mission import Mission
 from swarmctl.mission_items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -71,8 +71,7 @@ def vehicle_items(route: Route, mission: Mission, east_m: float = 0.0,
     alt = mission.altitude_m
 
     def geo(e: float, n: float) -> tuple[float, float]:
-        lat, lon, _ = enu_to_geodetic(e, n, 0.0, o.lat, o.lon, o.alt_m)
-        return lat, lon
+        return ground_to_geodetic(e, n, o.lat, o.lon, o.alt_m)
 
     items = [item_at(0, MAV_CMD_NAV_TAKEOFF, *geo(east_m, north_m), alt)]
     for stop in route.stops:

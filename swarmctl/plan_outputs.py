@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -49,14 +51,21 @@ def plan_json(route: Route, greedy: Route, planner_s: float) -> dict[str, Any]:
 
 def write_plan_outputs(out: Path, mission: Mission, route: Route, greedy: Route,
                        planner_s: float) -> tuple[Path, ...]:
-    """Write the four files for the leader's route into `out` (created if missing)."""
+    """Write the four files for the leader's route into `out` (created if missing): all
+    four into a temporary directory beside them first, then each moved into place, so a
+    failure leaves no half-written or stale-beside-new set."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = tuple(out / f for f in FILES)
-    paths[0].write_text(json.dumps(plan_json(route, greedy, planner_s), indent=2) + "\n")
-    write_route_png(paths[1], route, greedy)
-    leader = build_missions(route, mission)[0]
-    o = mission.origin
-    home = Home(o.lat, o.lon, o.alt_m)
-    write_qgc_plan(paths[2], leader.items, home, mission.speed_mps)
-    write_wpl(paths[3], leader.items, home)
+    with tempfile.TemporaryDirectory(dir=out, prefix=".plan-") as tmp:
+        staged = tuple(Path(tmp) / f for f in FILES)
+        document = plan_json(route, greedy, planner_s)
+        staged[0].write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
+        write_route_png(staged[1], route, greedy)
+        leader = build_missions(route, mission)[0]
+        o = mission.origin
+        home = Home(o.lat, o.lon, o.alt_m)
+        write_qgc_plan(staged[2], leader.items, home, mission.speed_mps)
+        write_wpl(staged[3], leader.items, home)
+        paths = tuple(out / f for f in FILES)
+        for src, dst in zip(staged, paths, strict=True):
+            os.replace(src, dst)
     return paths

@@ -98,3 +98,24 @@ def test_markup_and_mathtext_in_user_text_are_printed_and_drawn_as_text(
     assert (tmp_path / "out" / "route.png").stat().st_size > 10_000
     assert main(["validate", str(tmp_path / "[/]missing.yaml")]) == 2
     assert "[/]missing.yaml" in capsys.readouterr().err
+
+
+def test_a_failing_write_leaves_the_old_outputs_whole(tmp_path: Path) -> None:
+    """Issue 17, case 10: a failure used to leave a new plan.json beside an old route.png.
+    Here the second plan's fitness is not a number, which JSON cannot hold: nothing of it
+    may reach the directory."""
+    import dataclasses
+    import math
+
+    from swarmctl.mission import load_mission
+    from swarmctl.plan_outputs import write_plan_outputs
+    from swarmctl.planner.routes import plan
+
+    mission = load_mission(ROOT / "missions" / "demo.yaml")
+    route, greedy = plan(mission), plan(mission, "greedy")
+    write_plan_outputs(tmp_path, mission, route, greedy, 0.1)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    broken = dataclasses.replace(route, cost=math.inf)
+    with pytest.raises(ValueError, match="JSON"):
+        write_plan_outputs(tmp_path, mission, broken, greedy, 0.2)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before

@@ -49,28 +49,28 @@ BAD: dict[tuple[Any, ...], list[Any]] = {
     ("origin",): [None, "home", [], 5],
     ("origin", "lat"): [*NOT_NUMBERS, 90.5, -91, 1e300],
     ("origin", "lon"): [*NOT_NUMBERS, 180.01, -200],
-    ("origin", "alt_m"): NOT_NUMBERS[1:],
-    ("altitude_m",): [*POSITIVE, 10001.0],
-    ("speed_mps",): [*POSITIVE, 100.5],
+    ("origin", "alt_m"): [*NOT_NUMBERS[1:], 1e308, -1e4],
+    ("altitude_m",): [*POSITIVE, 10001.0, 1e-300],
+    ("speed_mps",): [*POSITIVE, 100.5, 1e-300, 0.05],
     ("swarm",): [None, 9, [], "nine"],
     ("swarm", "vehicles"): [None, 0, -3, 251, 10**12, 1.5, "9", True, NAN],
     ("swarm", "formation"): [None, "circle", 3, [], ""],
-    ("swarm", "spacing_m"): POSITIVE,
+    ("swarm", "spacing_m"): [*POSITIVE, 1e308, 0.5],
     ("planner",): [None, "fast", 3, []],
     ("planner", "method"): [None, "genetic", 1, ""],
     ("planner", "k"): [None, 0, -1, 1001, 2.5, "5", False],
-    ("planner", "theta"): [*NOT_NUMBERS, -0.1],
-    ("planner", "rho"): [*NOT_NUMBERS, -1],
-    ("planner", "processing_rate_gb_per_min"): POSITIVE,
+    ("planner", "theta"): [*NOT_NUMBERS, -0.1, 1e308],
+    ("planner", "rho"): [*NOT_NUMBERS, -1, 1e308],
+    ("planner", "processing_rate_gb_per_min"): [*POSITIVE, 1e-300, 1e308],
     ("planner", "restarts"): [None, 0, -5, 100001, 1.0, "64"],
     ("planner", "seed"): [None, -1, 0.5, "1", [1]],
     ("planner", "refine"): [None, "yes", 1, 0, "true"],
-    ("planner", "time_limit_s"): POSITIVE,
+    ("planner", "time_limit_s"): [*POSITIVE, 1e308, 1e-300],
     ("targets",): [None, [], "T1", {}, 5, [None], [5], ["T1"]],
     ("targets", 0, "id"): [None, 7, "", "x" * 65, []],
     ("targets", 0, "task_gb"): [*NOT_NUMBERS, -0.001, -80, 1e6 + 1],
-    ("targets", 0, "east_m"): [*NOT_NUMBERS[1:], None],
-    ("targets", 0, "north_m"): [*NOT_NUMBERS[1:], None],
+    ("targets", 0, "east_m"): [*NOT_NUMBERS[1:], None, 1e308, 100_001.0, -1e7],
+    ("targets", 0, "north_m"): [*NOT_NUMBERS[1:], None, 1e308, -100_001.0],
     ("targets", 1, "lat"): [*NOT_NUMBERS[1:], None, 95.0],
     ("targets", 1, "lon"): [*NOT_NUMBERS[1:], None, -181.0],
 }
@@ -154,6 +154,21 @@ HAND_BROKEN: list[tuple[str, str | bytes, str]] = [
     ("alias bomb", "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a]\n"
      "c: &c [*b, *b, *b, *b, *b, *b, *b, *b]\nd: &d [*c, *c, *c, *c, *c, *c, *c, *c]\n"
      "name: [*d, *d, *d, *d, *d, *d, *d, *d]\n", "more than 16 alias uses"),
+    # Issue 17, case 10: 1e308 and 1e-300 validated, then crashed or hung the run.
+    ("restarts x targets", yaml.safe_dump(mutate(("planner", "restarts"), 100_000))
+     .replace("targets:\n", "targets:\n" + "".join(
+         f"- {{id: X{i}, east_m: {i}, north_m: 0, task_gb: 1}}\n" for i in range(101)), 1),
+     "restarts x targets"),
+    # Issue 17, case 11: reached at t = 25 s from the other pole; 6 390 km for 10 000 km.
+    ("pole to pole", yaml.safe_dump({**mutate(("origin",), {"lat": 90.0, "lon": 0.0}),
+                                     "targets": [{"id": "S", "lat": -90.0, "lon": 0.0,
+                                                  "task_gb": 1.0}]}),
+     "target 'S' is 12713.5 km from the origin"),
+    ("10 000 km east", yaml.safe_dump(mutate(("targets", 1), {
+        "id": "far", "lat": 0.0, "lon": 98.6, "task_gb": 1.0})), "target 'far' is"),
+    ("diagonal beyond", yaml.safe_dump(mutate(("targets", 0), {
+        "id": "d", "east_m": 80_000.0, "north_m": 80_000.0, "task_gb": 1.0})),
+     "target 'd' is 113.1 km"),
     # Issue 17, case 8: these looped in the duplicate-key walk, or ran 16 s of CPU.
     ("recursive anchor", "targets: &a [*a]\n", "refers to its own anchor"),
     ("recursive mapping", "swarm: &s {inner: *s}\n", "refers to its own anchor"),
@@ -232,3 +247,24 @@ def test_only_a_regular_file_of_bounded_size_is_read(tmp_path: Path) -> None:
     big.write_bytes(b"#" * (MAX_MISSION_BYTES + 1))
     with pytest.raises(MissionFileError, match="a mission file holds at most"):
         load_mission(big)
+
+
+def test_a_target_given_in_lat_lon_is_flown_to_where_it_is() -> None:
+    """Issue 17, case 11: near the edge of the allowed radius the flat frame puts a plane
+    point 12 m from the ground point; the waypoint is the ground point."""
+    from pymap3d.vincenty import vdist, vreckon
+
+    from swarmctl.mission_builder import vehicle_items
+    from swarmctl.planner.routes import plan
+
+    o = VALID["origin"]
+    far = [vreckon(o["lat"], o["lon"], 99_000.0, bearing) for bearing in (10.0, 135.0, 250.0)]
+    doc = {**VALID, "targets": [{"id": f"F{i}", "lat": float(lat), "lon": float(lon),
+                                 "task_gb": 1.0} for i, (lat, lon) in enumerate(far)]}
+    mission = parse_mission(yaml.safe_dump(doc))
+    route = plan(mission)
+    items = vehicle_items(route, mission)
+    for stop, item in zip(route.stops, items[1:-1], strict=True):
+        lat, lon = far[int(stop.id[1:])]
+        metres, _ = vdist(float(lat), float(lon), item.x / 1e7, item.y / 1e7)
+        assert float(metres) < 0.5, (stop.id, float(metres))
