@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+import hmac
+import json
 import os
 import threading
 from pathlib import Path
@@ -73,6 +76,30 @@ def test_mismatched_interface_is_rejected_after_the_signature() -> None:
     assert _reason(data, obs=(18,)) == "shape-mismatch"
     assert _reason(data, act=(5, 5)) == "shape-mismatch"
     assert _reason(data, architecture="mlp") == "architecture-mismatch"
+
+
+def test_an_oversized_push_is_refused_before_its_signature_is_computed() -> None:
+    """Issue 17, case 5: a signed 100 MB push got no ack in 6 s. The size is the first
+    thing read: even under the wrong key the answer is too-large, not bad-signature."""
+    from vehicles_sim.bus.policy_msg import MAX_POLICY_BYTES
+
+    huge = sign(META, WEIGHTS + bytes(MAX_POLICY_BYTES), KEY)
+    assert _reason(huge) == "too-large"
+    assert _reason(huge, key=b"x" * 32) == "too-large"
+    big = save({"w": torch.zeros(1 << 20)})  # 4 MiB of real weights pass
+    assert verify(sign(META, big, KEY), KEY, (17,), (25,)).meta == META
+
+
+@pytest.mark.parametrize("extra", [{"act_shape": None}, {"note": "x"}, {"obs_shape": [17.0]}])
+def test_every_metadata_field_is_checked_and_no_other_is_taken(extra: dict) -> None:
+    body = {"version": 4, "architecture": "gdm-actor", "obs_shape": [17], "act_shape": [25],
+            **extra}
+    body = {k: v for k, v in body.items() if v is not None}
+    raw = sign(META, WEIGHTS, KEY)
+    meta_len = int.from_bytes(raw[8:12], "little")
+    forged = json.dumps(body, separators=(",", ":")).encode()
+    unsigned = raw[:8] + len(forged).to_bytes(4, "little") + forged + raw[12 + meta_len:-32]
+    assert _reason(unsigned + hmac.digest(KEY, unsigned, hashlib.sha256)) == "malformed"
 
 
 def test_signed_garbage_weights_are_rejected_before_a_swap() -> None:

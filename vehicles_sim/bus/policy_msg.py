@@ -33,6 +33,12 @@ MIN_KEY_BYTES = 16
 MIN_KEY_DISTINCT = 8
 """Distinct byte values a key needs: 32 random bytes have ~28, a hex string up to 16."""
 MAX_KEY_FILE_BYTES = 4096
+MAX_POLICY_BYTES = 16 << 20
+"""Largest policy message read: the shipped policies are 23 KB to 0.8 MB. Checked before the
+HMAC and the safetensors parse, so an oversized push is refused at once (a 100 MB one went
+unanswered for over 6 s)."""
+META_FIELDS = frozenset({"version", "architecture", "obs_shape", "act_shape"})
+"""The metadata a message carries, all of it checked; any other field is refused."""
 
 
 class PolicyRejected(ValueError):
@@ -125,6 +131,9 @@ def _meta(raw: bytes) -> PolicyMeta:
         raise PolicyRejected("malformed", f"metadata is not JSON: {exc}") from None
     if not isinstance(meta, dict):
         raise PolicyRejected("malformed", "metadata must be a JSON object")
+    if set(meta) != META_FIELDS:
+        raise PolicyRejected("malformed", f"metadata fields {sorted(meta)}, expected "
+                             f"{sorted(META_FIELDS)}")
     version, arch = meta.get("version"), meta.get("architecture")
     if not isinstance(version, int) or isinstance(version, bool) or version < 0:
         raise PolicyRejected("malformed", f"metadata version {version!r} is not an integer >= 0")
@@ -149,6 +158,9 @@ def verify(
     """
     if len(data) < _PREFIX.size:
         raise PolicyRejected("malformed", f"{len(data)} bytes is shorter than the prefix")
+    if len(data) > MAX_POLICY_BYTES:
+        raise PolicyRejected("too-large", f"{len(data)} bytes; a policy message holds at most "
+                             f"{MAX_POLICY_BYTES}")
     magic, version, flags, _, meta_len = _PREFIX.unpack_from(data)
     if magic != MAGIC:
         raise PolicyRejected("malformed", f"magic {magic!r}, expected {MAGIC!r}")
