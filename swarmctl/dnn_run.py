@@ -135,6 +135,9 @@ class BusOptions:
     policy: str = DEFAULT_POLICY
     policy_key: Path | None = None
     processes: bool = False
+    credentials: Path | None = None
+    """With `connect`: the router's bus credentials (`swarmctl router --credentials`). In
+    peer mode every run draws its own (`vehicles_sim.bus.auth`)."""
 
 
 class DnnRun:
@@ -149,8 +152,11 @@ class DnnRun:
         self.hub = ""
         self.not_learned: str | None = None
         """Why the run decides without a learned policy, once entered (None: it uses one)."""
+        self.credentials: Any = None
+        """The run's `BusCredentials` (None: a router run without them, unauthenticated)."""
 
     def __enter__(self) -> DnnRun:
+        from vehicles_sim.bus.auth import BusCredentials
         from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
         from vehicles_sim.bus.policy_msg import PolicySlot, load_key
         from vehicles_sim.bus.session import open_session
@@ -163,8 +169,14 @@ class DnnRun:
         try:
             key = load_key(o.policy_key) if o.policy_key else None
             self.hub = o.connect or free_tcp_endpoint()
-            config = client_config(self.hub) if o.connect else peer_config(self.hub)
-        except ValueError as exc:
+            if o.connect is None:
+                self.credentials = BusCredentials.generate(self.out)
+            elif o.credentials is not None:
+                self.credentials = BusCredentials.load(o.credentials)
+            auth = self.credentials
+            config = (client_config(self.hub, auth=auth) if o.connect
+                      else peer_config(self.hub, auth=auth))
+        except (ValueError, OSError) as exc:
             raise UserError(str(exc)) from None
         spec = DnnSpec(run_name(m), m.swarm.vehicles, m.bus.model, m.bus.input_size)
         self.spec, self.key = spec, key
@@ -180,7 +192,7 @@ class DnnRun:
         self._stack.callback(agent.close)
         if not o.processes:
             fleet = InProcessFleet(spec, range(m.swarm.vehicles), self.hub, key,
-                                   router=o.connect is not None)
+                                   router=o.connect is not None, auth=self.credentials)
             self._stack.callback(fleet.close)
         stage = DnnStage(session, spec, stream, slot, tasks_per_target=m.bus.tasks_per_target,
                          policy_name=self.policy_name, not_learned=choice.not_learned,
@@ -195,7 +207,9 @@ class DnnRun:
         try:
             (self.out / BUS_FILE).write_text(json.dumps(
                 {"run": self.spec.run, "connect": self.hub,
-                 "router": self.opts.connect is not None}) + "\n")
+                 "router": self.opts.connect is not None,
+                 "credentials": None if self.credentials is None
+                 else str(self.credentials.path.resolve())}) + "\n")
         except OSError as exc:
             raise UserError(f"{self.out}: cannot write {BUS_FILE} ({exc.strerror})") from None
 

@@ -18,6 +18,7 @@ machine (publish to result, real torch on real tensors over real zenoh).
 from __future__ import annotations
 
 import asyncio
+import logging
 import statistics
 import threading
 import time
@@ -44,6 +45,7 @@ from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
 
 Notify = Callable[[str], None]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -100,6 +102,8 @@ class DnnStage:
     notify: Notify = field(default=lambda line: None)
     runs: list[TaskRun] = field(default_factory=list)
     events: list[VehicleEvent] = field(default_factory=list)
+    rejected_results: int = 0
+    """Frames on the result key that were not their task's result (`_not_its_result`)."""
 
     def __post_init__(self) -> None:
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -194,12 +198,15 @@ class DnnStage:
         self._call(self._finish, frame, time.perf_counter())
 
     def _finish(self, frame: TensorFrame, at: float) -> None:
-        run = self._pending.pop(frame.task, None)
+        run = self._pending.get(frame.task)
         if run is None or run.done.done():
             return  # a superseded attempt's result, or one after the timeout
-        if frame.cut != str(run.ran.l_completed):
-            self._lose(run, f"result at cut {frame.cut}, expected {run.ran.l_completed}")
+        why = _not_its_result(frame, run.ran)
+        if why is not None:  # a forgery or a stray: the real result may still come
+            self.rejected_results += 1
+            log.warning("task %s: result ignored (%s)", run.name, why)
             return
+        del self._pending[frame.task]
         run.latency_wall_s = at - run.issued
         run.done.set_result(None)
 
@@ -268,6 +275,7 @@ class DnnStage:
             "reassigned": sum(r.reassigned > 0 for r in self.runs),
             "lost": len(lost),
             "lost_tasks": [{"task": r.name, "reason": r.lost_reason} for r in lost],
+            "rejected_results": self.rejected_results,
             "aoi_model_mean_s": _mean(r.outcome.aoi_s for r in self.runs if r.outcome.completed),
             "completion_model": _mean(float(r.outcome.completed) for r in self.runs),
             "energy_model_j": round(sum(r.outcome.u1 for r in self.runs), 6),
@@ -284,6 +292,19 @@ class DnnStage:
         self._watcher.close()
         self._results.undeclare()
         self._policy_pub.undeclare()
+
+
+def _not_its_result(frame: TensorFrame, ran: Assignment) -> str | None:
+    """Why `frame` is not the result of the pipeline `ran`, or None if it is: it must come
+    after the last stage, at the last cut, with one trace per stage from the pipeline's own
+    UAVs in order."""
+    if frame.stage != len(ran.uavs) or frame.cut != str(ran.l_completed):
+        return (f"stage {frame.stage} at cut {frame.cut}, expected stage {len(ran.uavs)} at "
+                f"cut {ran.l_completed}")
+    ran_by = tuple(t.vehicle for t in frame.trace)
+    if ran_by != ran.uavs:
+        return f"stages traced by {ran_by}, assigned to {ran.uavs}"
+    return None
 
 
 def _mean(values: Iterable[float | None]) -> float | None:

@@ -43,6 +43,8 @@ class FleetLayout:
     input_size: int = 320
     policy_key: Path | None = None
     params: tuple[str, ...] = ()
+    credentials: Path | None = None
+    """The run's bus credentials file (`vehicles_sim.bus.auth`)."""
 
     def argv(self, index: int) -> list[str]:
         from vehicles_sim.bus.config import free_tcp_endpoint
@@ -58,6 +60,8 @@ class FleetLayout:
         argv += ["--router"] if self.router else ["--listen", free_tcp_endpoint()]
         if self.policy_key is not None:
             argv += ["--policy-key", str(self.policy_key)]
+        if self.credentials is not None:
+            argv += ["--bus-credentials", str(self.credentials)]
         if index == 0:
             argv.append("--no-policy-agent")
         for param in self.params:

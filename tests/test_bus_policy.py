@@ -138,7 +138,7 @@ def test_load_key_refuses_what_ssh_would_and_a_key_of_one_letter(tmp_path: Path)
     with pytest.raises(ValueError, match="1 distinct bytes"):
         load_key(path)
     path.write_bytes(os.urandom(8192))
-    with pytest.raises(ValueError, match="8192 bytes; a key file holds at most 4096"):
+    with pytest.raises(ValueError, match="8192 bytes; it holds at most 4096"):
         load_key(path)
     path.write_bytes(b"0123456789abcdef0123")
     path.chmod(0o644)

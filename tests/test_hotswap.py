@@ -53,7 +53,7 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         weights, arch, _, _ = checkpoint_weights(ckpt)
         good = sign(PolicyMeta(2, arch, obs, act), weights, KEY)
         tampered = good[:-100] + bytes([good[-100] ^ 1]) + good[-99:]
-        session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub]))
+        session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub], auth=dnn.credentials))
         pusher = Pusher(session, dnn.spec.run)
         # A fresh peer's first put can go out before its routes to every vehicle exist: resend.
         refused, _ = pusher.push(tampered, 2, set(range(4)), timeout_s=5, resend_s=0.5)

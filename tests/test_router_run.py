@@ -11,6 +11,7 @@ import pytest
 import zenoh
 
 from vehicles_sim.bus import keys
+from vehicles_sim.bus.auth import BusCredentials
 from vehicles_sim.bus.config import client_config, free_tcp_endpoint
 from vehicles_sim.bus.session import open_session
 
@@ -33,7 +34,9 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
     endpoint = free_tcp_endpoint()
     mission, out = tmp_path / "m.yaml", tmp_path / "out"
     mission.write_text(MISSION)
-    router = subprocess.Popen([sys.executable, "-m", "swarmctl", "router", "--listen", endpoint],
+    creds = BusCredentials.generate(tmp_path)
+    router = subprocess.Popen([sys.executable, "-m", "swarmctl", "router", "--listen", endpoint,
+                               "--credentials", str(creds.path)],
                               stdout=subprocess.PIPE, text=True)
     try:
         assert router.stdout is not None
@@ -41,7 +44,10 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
         # A client of the router sees every vehicle's token: they registered there, since
         # clients have no other way to meet.
         # The run's bus name gets a random suffix (`dnn_run.run_name`), so watch every run.
-        observer = open_session(client_config(endpoint))
+        # Without the router's credentials a client is not let in at all.
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):
+            open_session(client_config(endpoint))
+        observer = open_session(client_config(endpoint, auth=creds))
         seen: set[tuple[str, int]] = set()
 
         def joined(sample: zenoh.Sample) -> None:
@@ -51,8 +57,9 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
 
         watcher = observer.liveliness().declare_subscriber("swarm/*/vehicle/*/alive", joined)
         done = subprocess.run([sys.executable, "-m", "swarmctl", "run", str(mission),
-                               "--processes", "--connect", endpoint, "--speedup", "50",
-                               "--out", str(out)], capture_output=True, text=True, timeout=180)
+                               "--processes", "--connect", endpoint, "--bus-credentials",
+                               str(creds.path), "--speedup", "50", "--out", str(out)],
+                              capture_output=True, text=True, timeout=180)
         watcher.undeclare()
         observer.close()
     finally:
@@ -61,7 +68,8 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
     assert done.returncode == 0, done.stderr[-2000:]
     bus = json.loads((out / "bus.json").read_text())
     assert bus["run"].startswith("routed-")
-    assert bus == {"run": bus["run"], "connect": endpoint, "router": True}
+    assert bus == {"run": bus["run"], "connect": endpoint, "router": True,
+                   "credentials": str(creds.path.resolve())}
     report = json.loads((out / "report.json").read_text())
     assert {v["status"] for v in report["vehicles"].values()} == {"completed"}
     dnn = report["dnn"]

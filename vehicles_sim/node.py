@@ -37,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="yolov5s")
     p.add_argument("--input-size", type=int, default=320)
     p.add_argument("--policy-key", type=Path, default=None)
+    p.add_argument("--bus-credentials", type=Path, default=None,
+                   help="the run's zenoh user:password file (vehicles_sim.bus.auth)")
     p.add_argument("--no-policy-agent", action="store_true",
                    help="the leader: its policy lives with the decision maker in swarmctl run")
     return p
@@ -60,6 +62,7 @@ def die_with_parent() -> None:
 
 def main(argv: list[str] | None = None) -> None:
     from vehicles_sim import runner
+    from vehicles_sim.bus.auth import BusCredentials
     from vehicles_sim.bus.config import client_config, peer_config
     from vehicles_sim.bus.policy_msg import load_key
     from vehicles_sim.bus.session import open_session
@@ -76,8 +79,9 @@ def main(argv: list[str] | None = None) -> None:
         gcs_port=args.gcs_port, listen_base_port=0, params=runner.parse_params(args.param)))
     spec = DnnSpec(args.run, args.vehicles, args.model, args.input_size)
     key = load_key(args.policy_key) if args.policy_key else None
-    config = (client_config(args.connect[0]) if args.router
-              else peer_config(args.listen, args.connect))
+    auth = BusCredentials.load(args.bus_credentials) if args.bus_credentials else None
+    config = (client_config(args.connect[0], auth=auth) if args.router
+              else peer_config(args.listen, args.connect, auth=auth))
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,27 +16,42 @@ from swarmctl.errors import UserError
 DEFAULT_BUS_FILE = Path("out/run/bus.json")
 
 
-def _where(bus_file: Path, run: str | None, connect: str | None) -> tuple[str, str, bool]:
-    """(run, endpoint, is a router) from the options, else from the run's bus.json."""
+@dataclass(frozen=True)
+class Where:
+    run: str
+    endpoint: str
+    router: bool
+    credentials: Path | None
+    """The run's bus credentials file (None: an unauthenticated router run)."""
+
+
+def _where(bus_file: Path, run: str | None, connect: str | None,
+           credentials: Path | None) -> Where:
+    """Where the run's bus is, from the options, else from the run's bus.json."""
     if connect is not None and run is not None:
-        return run, connect, True
+        return Where(run, connect, True, credentials)
     try:
         saved = json.loads(bus_file.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise UserError(f"{bus_file}: cannot read the run's bus file ({exc}); pass --run and "
                         "--connect, or --bus-file of a running `swarmctl run`") from None
-    return run or saved["run"], connect or saved["connect"], (
-        connect is not None or bool(saved.get("router")))
+    saved_credentials = saved.get("credentials")
+    return Where(run or saved["run"], connect or saved["connect"],
+                 connect is not None or bool(saved.get("router")),
+                 credentials or (Path(saved_credentials) if saved_credentials else None))
 
 
-def _session(endpoint: str, router: bool) -> Any:
-    """A client of the router, or a peer linked to the run's hub on loopback."""
+def _session(where: Where) -> Any:
+    """A client of the router, or a peer linked to the run's hub on loopback, presenting
+    the run's credentials."""
+    from vehicles_sim.bus.auth import BusCredentials
     from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
     from vehicles_sim.bus.session import open_session
 
     try:
-        config = (client_config(endpoint) if router
-                  else peer_config(free_tcp_endpoint(), [endpoint]))
+        auth = BusCredentials.load(where.credentials) if where.credentials else None
+        config = (client_config(where.endpoint, auth=auth) if where.router
+                  else peer_config(free_tcp_endpoint(), [where.endpoint], auth=auth))
     except ValueError as exc:
         raise UserError(str(exc)) from None
     return open_session(config)
@@ -47,6 +63,8 @@ _bus_options = [
                  help="A zenoh router (or the run's hub) to reach the vehicles through."),
     click.option("--bus-file", type=click.Path(path_type=Path), default=DEFAULT_BUS_FILE,
                  show_default=True, help="bus.json that `swarmctl run` wrote in its --out."),
+    click.option("--bus-credentials", type=click.Path(path_type=Path), default=None,
+                 help="The bus's user:password file (default: bus.json's)."),
     click.option("--json", "as_json", is_flag=True, help="Print JSON."),
 ]
 
@@ -85,7 +103,8 @@ def policy() -> None:
               help="Seconds to wait for every vehicle's ack.")
 @bus_options
 def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
-         run: str | None, connect: str | None, bus_file: Path, as_json: bool) -> None:
+         run: str | None, connect: str | None, bus_file: Path, bus_credentials: Path | None,
+         as_json: bool) -> None:
     """Sign CHECKPOINT (a policy directory) and swap it into every vehicle of the run."""
     from vehicles_sim.bus.policy_msg import PolicyMeta, load_key, sign
     from vehicles_sim.compute.actor_weights import checkpoint_weights
@@ -96,12 +115,13 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
         weights, arch, obs, act = checkpoint_weights(checkpoint)
     except (ValueError, FileNotFoundError) as exc:
         raise UserError(str(exc)) from None
-    run, endpoint, router = _where(bus_file, run, connect)
-    session = _session(endpoint, router)
+    where = _where(bus_file, run, connect, bus_credentials)
+    run = where.run
+    session = _session(where)
     try:
         status = discover(session, run)
         if not status:
-            raise UserError(f"no vehicle of run {run!r} answered at {endpoint}")
+            raise UserError(f"no vehicle of run {run!r} answered at {where.endpoint}")
         version = version or max(a.running for a in status.values()) + 1
         pusher = Pusher(session, run)
         acks, took = pusher.push(sign(PolicyMeta(version, arch, obs, act), weights, key),
@@ -121,18 +141,20 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
 
 @policy.command("status")
 @bus_options
-def status(run: str | None, connect: str | None, bus_file: Path, as_json: bool) -> None:
+def status(run: str | None, connect: str | None, bus_file: Path, bus_credentials: Path | None,
+           as_json: bool) -> None:
     """List the policy version every vehicle of the run is deciding with."""
     from vehicles_sim.compute.policy_push import discover
 
-    run, endpoint, router = _where(bus_file, run, connect)
-    session = _session(endpoint, router)
+    where = _where(bus_file, run, connect, bus_credentials)
+    session = _session(where)
     try:
-        acks = discover(session, run)
+        acks = discover(session, where.run)
     finally:
         session.close()
     if not acks:
-        raise UserError(f"no vehicle of run {run!r} answered at {endpoint}")
+        raise UserError(f"no vehicle of run {where.run!r} answered at {where.endpoint}")
+    run = where.run
     _print(acks, f"policy versions of run {run}", as_json)
 
 

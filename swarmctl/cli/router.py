@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import threading
+from pathlib import Path
 
 import click
 from rich.console import Console
@@ -14,14 +15,23 @@ from swarmctl.errors import UserError
 @click.command("router")
 @click.option("--listen", default="tcp/127.0.0.1:7447", show_default=True,
               help="Endpoint to accept vehicles and controllers on (tcp/HOST:PORT).")
-def router(listen: str) -> None:
+@click.option("--credentials", type=click.Path(path_type=Path), default=None,
+              help="A private user:password file: only sessions that present the pair "
+              "(swarmctl run --bus-credentials) are let in. Without it, anyone who can "
+              "reach the endpoint is.")
+def router(listen: str, credentials: Path | None) -> None:
     """Run a zenoh router until Ctrl-C; point runs at it with --connect."""
     import zenoh
 
+    from vehicles_sim.bus.auth import BusCredentials
     from vehicles_sim.bus.config import router_config, to_zenoh
 
     try:
-        config = to_zenoh(router_config(listen))
+        auth = BusCredentials.load(credentials) if credentials else None
+    except ValueError as exc:
+        raise UserError(f"--credentials: {exc}") from None
+    try:
+        config = to_zenoh(router_config(listen, auth=auth))
     except ValueError as exc:
         raise UserError(f"--listen: {exc}") from None
     try:

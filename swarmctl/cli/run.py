@@ -145,6 +145,9 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
 @click.option("--connect", default=None, metavar="tcp/HOST:PORT",
               help="Join this zenoh router instead of peer mode on loopback (overrides the "
               "mission's bus.connect).")
+@click.option("--bus-credentials", type=click.Path(path_type=Path), default=None,
+              help="With --connect: the router's user:password file (swarmctl router "
+              "--credentials). Peer-mode runs draw their own.")
 @click.option("--policy", default=None,
               help="Task-assignment policy: auto (the shipped GDM-MADDPG policy trained for "
               "this N and DNN, else decoder-only, said on the terminal and in report.json), "
@@ -156,8 +159,8 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="Run the DNN tasks over the zenoh bus at every target.")
 def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
             gcs_port: int | None, route_file: Path | None, battery_wh: float | None,
-            processes: bool, connect: str | None, policy: str | None, policy_key: Path | None,
-            dnn: bool) -> None:
+            processes: bool, connect: str | None, bus_credentials: Path | None,
+            policy: str | None, policy_key: Path | None, dnn: bool) -> None:
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report."""
     from swarmctl.flight_run import RunOptions, write_outputs
     from swarmctl.mission import load_mission
@@ -192,7 +195,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
 
                 bus = BusOptions(connect=connect or mission.bus.connect,
                                  policy=policy or DEFAULT_POLICY, policy_key=policy_key,
-                                 processes=processes)
+                                 processes=processes, credentials=bus_credentials)
                 stage = stack.enter_context(DnnRun(mission, route, bus, out))
                 if stage.not_learned:
                     console.print(f"[yellow]not deciding with a learned policy[/]: "
@@ -253,6 +256,7 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any) -> Iterator[Any]:
         router=bool(dnn and dnn.opts.connect),
         model=mission.bus.model, input_size=mission.bus.input_size,
         policy_key=dnn.opts.policy_key if dnn else None,
+        credentials=dnn.credentials.path if dnn and dnn.credentials else None,
         params=(f"BATT_CAP_WH={opts.battery_wh}",) if opts.battery_wh else ())
     with VehicleProcesses(layout):
         yield RunOptions(speedup=opts.speedup, attach=True, base_port=base, gcs_port=gcs,

@@ -12,6 +12,7 @@ import socket
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from vehicles_sim.bus.auth import BusCredentials
 from vehicles_sim.ports import free_port
 
 Mode = Literal["peer", "client", "router"]
@@ -55,8 +56,9 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def _base(mode: Mode, listen: list[str], connect: list[str], shm: ShmSettings) -> dict[str, Any]:
-    return {
+def _base(mode: Mode, listen: list[str], connect: list[str], shm: ShmSettings,
+          auth: BusCredentials | None = None) -> dict[str, Any]:
+    config: dict[str, Any] = {
         "mode": mode,
         "listen": {"endpoints": [check_endpoint(e) for e in listen]},
         "connect": {"endpoints": [check_endpoint(e) for e in connect]},
@@ -77,23 +79,31 @@ def _base(mode: Mode, listen: list[str], connect: list[str], shm: ShmSettings) -
             },
         },
     }
+    if auth is not None:
+        config["transport"]["auth"] = {"usrpwd": auth.usrpwd()}
+    return config
 
 
 def peer_config(
-    listen: str, connect: list[str] | tuple[str, ...] = (), shm: ShmSettings | None = None
+    listen: str, connect: list[str] | tuple[str, ...] = (), shm: ShmSettings | None = None,
+    auth: BusCredentials | None = None,
 ) -> dict[str, Any]:
-    """The embedded default: a peer listening on its own loopback port, linked to the others."""
-    return _base("peer", [listen], [e for e in connect if e != listen], shm or ShmSettings())
+    """The embedded default: a peer listening on its own loopback port, linked to the others;
+    with `auth`, linked only to sessions that present the same credentials."""
+    return _base("peer", [listen], [e for e in connect if e != listen], shm or ShmSettings(),
+                 auth)
 
 
-def client_config(router: str, shm: ShmSettings | None = None) -> dict[str, Any]:
+def client_config(router: str, shm: ShmSettings | None = None,
+                  auth: BusCredentials | None = None) -> dict[str, Any]:
     """A client that reaches everyone through one router (`--connect tcp/HOST:7447`)."""
-    return _base("client", [], [router], shm or ShmSettings())
+    return _base("client", [], [router], shm or ShmSettings(), auth)
 
 
-def router_config(listen: str = DEFAULT_ROUTER_ENDPOINT) -> dict[str, Any]:
+def router_config(listen: str = DEFAULT_ROUTER_ENDPOINT,
+                  auth: BusCredentials | None = None) -> dict[str, Any]:
     """A router (the Python wheel runs as one; there is no zenohd here)."""
-    return _base("router", [listen], [], ShmSettings())
+    return _base("router", [listen], [], ShmSettings(), auth)
 
 
 def to_zenoh(config: dict[str, Any]) -> Any:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
-import stat
 import struct
 import threading
 from collections import Counter
@@ -23,6 +22,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Generic, TypeVar
+
+from vehicles_sim.bus.private_file import read_private_file
 
 MAGIC = b"SWPM"
 VERSION = 1
@@ -72,20 +73,7 @@ def load_key(path: Path) -> bytes:
     Refused, as ssh refuses its keys: anything but a regular file (a FIFO or a device would
     hang or fill memory), a file over `MAX_KEY_FILE_BYTES`, a file group or others may read,
     and a key of fewer than `MIN_KEY_DISTINCT` distinct bytes (one letter repeated)."""
-    path = Path(path)
-    try:
-        info = path.stat()
-        if not stat.S_ISREG(info.st_mode):
-            raise ValueError(f"policy key file {path} is not a regular file")
-        if info.st_size > MAX_KEY_FILE_BYTES:
-            raise ValueError(f"policy key file {path} is {info.st_size} bytes; a key file "
-                             f"holds at most {MAX_KEY_FILE_BYTES}")
-        if info.st_mode & 0o077:
-            raise ValueError(f"policy key file {path} is readable by others (mode "
-                             f"{stat.S_IMODE(info.st_mode):04o}); chmod 600 it")
-        key = path.read_bytes().strip()
-    except OSError as exc:
-        raise ValueError(f"policy key file {path}: {exc.strerror}") from None
+    key = read_private_file(path, "policy key file", MAX_KEY_FILE_BYTES).strip()
     if len(key) < MIN_KEY_BYTES:
         raise ValueError(f"policy key file {path} holds {len(key)} bytes, "
                          f"at least {MIN_KEY_BYTES} are needed")

@@ -8,6 +8,7 @@ weights, and no N copies in memory.
 
 from __future__ import annotations
 
+from vehicles_sim.bus.auth import BusCredentials
 from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
 from vehicles_sim.bus.session import open_session
 from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
@@ -21,11 +22,13 @@ class InProcessFleet:
     """
 
     def __init__(self, spec: DnnSpec, vehicles: range | list[int], hub: str, key: bytes | None,
-                 router: bool = False, leader_agent: bool = False):
+                 router: bool = False, leader_agent: bool = False,
+                 auth: BusCredentials | None = None):
         model = spec.build_model()
         self.sessions, self.vehicles = [], []
         for v in vehicles:
-            config = client_config(hub) if router else peer_config(free_tcp_endpoint(), [hub])
+            config = (client_config(hub, auth=auth) if router
+                      else peer_config(free_tcp_endpoint(), [hub], auth=auth))
             session = open_session(config)
             self.sessions.append(session)
             self.vehicles.append(VehicleCompute(session, spec, v, {spec.model: model}, key,

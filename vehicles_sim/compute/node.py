@@ -17,6 +17,7 @@ import logging
 import queue
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,19 @@ leader's to handle: it re-plans the task within a second of the token going."""
 Received = tuple[TensorFrame, float, float]
 """A decoded frame with the instants it arrived and was decoded (`time.time()`)."""
 
+FRAME_WAIT_S = 10.0
+"""How long a frame waits for its assignment: the leader publishes the assignments first,
+so a frame that waits longer was assigned by nobody, and is dropped."""
+MAX_FRAMES_WAITING = 64
+MAX_WAITING_BYTES = 256 << 20
+"""Tensor bytes held waiting for assignments at once, the oldest dropped first: 300 frames
+of 1 MB that nobody assigned grew a vehicle by 299 MB, never released."""
+ASSIGNMENT_WAIT_S = 120.0
+"""How long an assignment waits for its frame: a late stage legitimately waits while the
+stages before it work through a target's tasks, but never past the leader's own task
+timeout (60 s), after which the task is re-planned under a new id."""
+MAX_ASSIGNMENTS_WAITING = 4096
+
 
 @dataclass(frozen=True)
 class StageRecord:
@@ -62,8 +76,8 @@ class ComputeNode:
         self._session = session
         self._models = models
         self._lock = threading.Lock()
-        self._assignments: dict[str, AssignmentMsg] = {}
-        self._early: dict[str, Received] = {}
+        self._assignments: OrderedDict[str, tuple[AssignmentMsg, float]] = OrderedDict()
+        self._early: OrderedDict[str, Received] = OrderedDict()
         self._work: queue.Queue[tuple[AssignmentMsg, Received] | None] = queue.Queue()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._encoder = ShmTensorEncoder()
@@ -85,7 +99,8 @@ class ComputeNode:
         with self._lock:
             got = self._early.pop(msg.task, None)
             if got is None:
-                self._assignments[msg.task] = msg
+                self._assignments[msg.task] = (msg, time.monotonic())
+                self._expire()
         if got is not None:
             self._work.put((msg, got))
 
@@ -94,11 +109,34 @@ class ComputeNode:
         frame = decode_tensors(sample.payload.to_bytes())
         got = (frame, arrived, time.time())
         with self._lock:
-            msg = self._assignments.pop(frame.task, None)
-            if msg is None:
+            waiting = self._assignments.pop(frame.task, None)
+            if waiting is None:
                 self._early[frame.task] = got
-        if msg is not None:
-            self._work.put((msg, got))
+                self._expire()
+        if waiting is not None:
+            self._work.put((waiting[0], got))
+
+    def _expire(self) -> None:
+        """Drop what waited longer than `WAIT_S`, then the oldest beyond the bounds (under
+        the lock)."""
+        now, wall = time.monotonic(), time.time()
+        while self._assignments and (
+                len(self._assignments) > MAX_ASSIGNMENTS_WAITING
+                or now - next(iter(self._assignments.values()))[1] > ASSIGNMENT_WAIT_S):
+            task, _ = self._assignments.popitem(last=False)
+            log.warning("vehicle %d: task %s's assignment had no frame; dropped", self.vehicle,
+                        task)
+        while self._early and (len(self._early) > MAX_FRAMES_WAITING
+                               or self.waiting_bytes() > MAX_WAITING_BYTES
+                               or wall - next(iter(self._early.values()))[1] > FRAME_WAIT_S):
+            task, _ = self._early.popitem(last=False)
+            log.warning("vehicle %d: a frame of task %s had no assignment; dropped",
+                        self.vehicle, task)
+
+    def waiting_bytes(self) -> int:
+        """Tensor bytes of the frames waiting for their assignment."""
+        return sum(t.numel() * t.element_size() for frame, _, _ in self._early.values()
+                   for t in frame.tensors.values())
 
     def _serve(self) -> None:
         while (item := self._work.get()) is not None:
