@@ -26,8 +26,9 @@ import numpy as np
 
 from policies.train import EnvSpec
 
-METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set", "greedy",
-           "best-single", "decoder-only", "set-prior", "search", "search-100x", "oracle")
+METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set",
+           "gdm-set-rl", "mlp-set-rl", "greedy", "best-single", "decoder-only", "set-prior",
+           "search", "search-100x", "oracle")
 """The methods of `swarmctl eval --against all`, in table order."""
 
 PolicyFactory = Callable[[Any], Any]
@@ -243,8 +244,11 @@ def plot_task_size(results: Mapping[str, list[Scores]], path: Path) -> None:
 
 
 def plot_curves(runs: Mapping[str, list[Path]], path: Path, title: str,
-                column: str = "reward", window: int = 5) -> None:
-    """Figs. 6 and 7: training curves from episodes.csv, mean over seeds with a min-max band."""
+                column: str = "reward", window: int = 5, log: str | None = None,
+                x: str = "episode") -> None:
+    """Figs. 6 and 7: training curves, mean over seeds with a min-max band. Each run's `log`
+    (default episodes.csv; the pure-RL set policy's is rl.csv) gives `column` against `x`;
+    rows where `column` is not a number (rl.csv validates every fifth round) are skipped."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -252,20 +256,23 @@ def plot_curves(runs: Mapping[str, list[Path]], path: Path, title: str,
 
     from policies.train import LOG_NAME, read_log
 
+    name = log or LOG_NAME
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for label, dirs in runs.items():
-        curves = [np.array([row[column] for row in read_log(d / LOG_NAME)]) for d in dirs
-                  if (d / LOG_NAME).exists()]
+        logs = [read_log(d / name) for d in dirs if (d / name).exists()]
+        curves = [np.array([(row[x], row[column]) for row in rows if np.isfinite(row[column])])
+                  for rows in logs]
+        curves = [c for c in curves if len(c) >= window]
         if not curves:
             continue
         length = min(len(c) for c in curves)
-        smooth = np.array([np.convolve(c[:length], np.ones(window) / window, mode="valid")
-                           for c in curves])
-        x = np.arange(smooth.shape[1]) + window
-        ax.plot(x, smooth.mean(0), label=f"{label} ({len(curves)} runs)")
-        ax.fill_between(x, smooth.min(0), smooth.max(0), alpha=0.2)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(f"episode {column} (moving mean of {window})")
+        kernel = np.ones(window) / window
+        smooth = np.array([np.convolve(c[:length, 1], kernel, mode="valid") for c in curves])
+        at = curves[0][window - 1:length, 0]
+        ax.plot(at, smooth.mean(0), label=f"{label} ({len(curves)} runs)")
+        ax.fill_between(at, smooth.min(0), smooth.max(0), alpha=0.2)
+    ax.set_xlabel(x)
+    ax.set_ylabel(column if window == 1 else f"{column} (moving mean of {window})")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

@@ -342,13 +342,15 @@ Chooser = Callable[[Step, LookAhead, np.ndarray], Move | None]
 when it has none."""
 
 
-def walk(state: DecisionState, choose: Chooser) -> Assignment:
+def walk(state: DecisionState, choose: Chooser,
+         prepared: tuple[LookAhead, np.ndarray] | None = None) -> Assignment:
     """Build the pipeline one step at a time from the leader, each step's move from
     `choose`, until a move sends the result home or the holder has no move (it then ends
     the pipeline before its own stage; `execute` returns the previous stage's result home,
-    as it does for any broken stage)."""
-    const = terminal_constants(state)
-    ahead = lookahead(state, const)
+    as it does for any broken stage). `prepared`: the decision's `lookahead` and
+    `terminal_constants`, for callers that walk one decision many times."""
+    const = terminal_constants(state) if prepared is None else prepared[1]
+    ahead = lookahead(state, const) if prepared is None else prepared[0]
     step = Step.first()
     uavs: list[int] = []
     ends: list[int] = []

@@ -48,6 +48,9 @@ from policies.pipeline import (
 ENTRY_FEATURES = 22
 KIND = "set-actor"
 """`policy.json`'s `kind` for these checkpoints (the fixed-size ones have none)."""
+ARCHITECTURE = 2
+"""`policy.json`'s `architecture` of a set actor: 2 reads the step's other moves through a
+pooled context; 1 (the first round's) scored each token alone and no longer loads."""
 
 
 @dataclass(frozen=True)
@@ -138,14 +141,35 @@ PRIOR_WEIGHT = 5.0
 class _Scorer(nn.Module):
     """score = w * the system model's estimate (`PRIOR_COLUMN`) + a learned correction that
     starts at zero, so the untrained scorer is the arg-max of that estimate and what
-    training adds is the correction."""
+    training adds is the correction.
 
-    def __init__(self) -> None:
+    The correction sees each move in the context of the step's others: every token is
+    encoded alone (phi), and the encodings' max and mean over the step's moves are set
+    beside each one's own. Pooling keeps the scorer equivariant to the moves' (and so the
+    followers') order and its cost linear in their number; the context is what a move's
+    worth relative to the rest is read from (training accuracy on the teacher's moves 90.3
+    against 89.7 % without it, and 0.4 points more of the gap closed at N = 9 on the
+    tuning seed 41). `valid` marks the real tokens of zero-padded batches."""
+
+    def __init__(self, hidden: int) -> None:
         super().__init__()
         self.prior_weight = nn.Parameter(torch.tensor(PRIOR_WEIGHT))
+        self.phi = nn.Sequential(nn.Linear(ENTRY_FEATURES, hidden), nn.SiLU(),
+                                 nn.Linear(hidden, hidden), nn.SiLU())
 
     def prior(self, tokens: Tensor) -> Tensor:
         return self.prior_weight * tokens[..., PRIOR_COLUMN]
+
+    def context(self, tokens: Tensor, valid: Tensor | None) -> Tensor:
+        """(..., K, 3 hidden): each token's encoding, then the step's max and mean."""
+        h = self.phi(tokens)
+        if valid is None:
+            top, mean = h.max(-2, keepdim=True).values, h.mean(-2, keepdim=True)
+        else:
+            m = valid[..., None]
+            top = torch.where(m, h, -torch.inf).max(-2, keepdim=True).values
+            mean = (h * m).sum(-2, keepdim=True) / m.sum(-2, keepdim=True).clamp(min=1)
+        return torch.cat([h, top.expand_as(h), mean.expand_as(h)], -1)
 
 
 def _start_at_zero(layer: nn.Linear) -> None:
@@ -155,16 +179,15 @@ def _start_at_zero(layer: nn.Linear) -> None:
 
 
 class TokenMLP(_Scorer):
-    """A token's score: the prior plus F -> hidden -> hidden -> 1, SiLU."""
+    """A token's score: the prior plus 3 hidden (its context) -> hidden -> 1, SiLU."""
 
     def __init__(self, hidden: int) -> None:
-        super().__init__()
-        self.net = nn.Sequential(nn.Linear(ENTRY_FEATURES, hidden), nn.SiLU(),
-                                 nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 1))
+        super().__init__(hidden)
+        self.net = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.SiLU(), nn.Linear(hidden, 1))
         _start_at_zero(self.net[-1])
 
-    def forward(self, tokens: Tensor) -> Tensor:
-        return self.prior(tokens) + self.net(tokens).squeeze(-1)
+    def forward(self, tokens: Tensor, valid: Tensor | None = None) -> Tensor:
+        return self.prior(tokens) + self.net(self.context(tokens, valid)).squeeze(-1)
 
 
 class TokenDiffusion(_Scorer):
@@ -174,14 +197,14 @@ class TokenDiffusion(_Scorer):
     once per chain, not once per step."""
 
     def __init__(self, hidden: int, steps: int) -> None:
-        super().__init__()
+        super().__init__(hidden)
         from policies.diffusion import vp_schedule
 
         schedule = vp_schedule(steps)
         self.register_buffer("betas", schedule.betas)
         self.register_buffer("alphas", schedule.alphas)
         self.register_buffer("alpha_bars", schedule.alpha_bars)
-        self.cond = nn.Linear(ENTRY_FEATURES, hidden)
+        self.cond = nn.Linear(3 * hidden, hidden)
         self.x_in = nn.Linear(1, hidden, bias=False)
         self.t_emb = nn.Embedding(steps, hidden)
         self.body = nn.Sequential(nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
@@ -198,11 +221,11 @@ class TokenDiffusion(_Scorer):
         h = F.silu(F.linear(F.silu(h), hidden.weight, hidden.bias))
         return F.linear(h, out.weight, out.bias).squeeze(-1)
 
-    def forward(self, tokens: Tensor) -> Tensor:
+    def forward(self, tokens: Tensor, valid: Tensor | None = None) -> Tensor:
         """The prior plus x_0 of the noise-free reverse chain: each token's score. x_T = 0,
         so the first step's x_t share is skipped; functional calls, since a decision scores
         a few hundred tokens and the modules' dispatch would cost more than their products."""
-        cond = self.cond(tokens)
+        cond = self.cond(self.context(tokens, valid))
         x_weight = self.x_in.weight[:, 0]
         coef = (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist()
         root = torch.sqrt(self.alphas).tolist()
@@ -223,7 +246,7 @@ class TokenDiffusion(_Scorer):
         noise = torch.randn_like(x_0)
         abar = self.alpha_bars[k]
         x_t = torch.sqrt(abar) * x_0 + torch.sqrt(1.0 - abar) * noise
-        h = self.cond(tokens) + self.x_in(x_t[..., None]) + self.t_emb(k)
+        h = self.cond(self.context(tokens, valid)) + self.x_in(x_t[..., None]) + self.t_emb(k)
         return ((noise - self._eps(h)) ** 2)[valid].mean()
 
 
@@ -269,7 +292,7 @@ def save_set_policy(directory: Path, scorer: nn.Module, config: SetConfig, algo:
     save_file({k: v.contiguous() for k, v in scorer.state_dict().items()},
               directory / POLICY_WEIGHTS)
     meta = {"kind": KIND, "algo": algo, "config": asdict(config), "made_by": made_by,
-            "features": ENTRY_FEATURES, **(extra or {})}
+            "features": ENTRY_FEATURES, "architecture": ARCHITECTURE, **(extra or {})}
     (directory / POLICY_META).write_text(json.dumps(meta, indent=1) + "\n")
 
 
@@ -292,17 +315,44 @@ def set_policy_exact_up_to(directory: Path) -> int | None:
     meta = _set_meta(directory)
     if meta is None:
         return None
-    teacher = meta.get("teacher", {})
+    teacher = meta.get("teacher") or {}  # None: learnt by reward alone
     sizes = [n for n in teacher.get("sizes", []) if n <= teacher.get("oracle_max_uavs", 0)]
     return max(sizes, default=None)
+
+
+SET_SHAPES = ((ENTRY_FEATURES,), (1,))
+"""A set policy's interface on the bus: one token in, one score out, whatever the swarm."""
+
+
+def set_architecture(actor: str) -> str:
+    """The name a set policy's scorer goes by in a policy message: `set-diffusion`,
+    `set-mlp` (apart from the fixed-size actors' `diffusion` and `mlp`)."""
+    return f"set-{actor}"
+
+
+def set_policy_from(meta: dict[str, Any], tensors: dict[str, Tensor], where: str,
+                    env: Any = None) -> SetPolicy:
+    """The set policy a `policy.json` (`meta`) and its weights describe, checked first."""
+    if meta.get("kind") != KIND or meta.get("features") != ENTRY_FEATURES:
+        raise ValueError(f"{where}: not a set-actor policy of {ENTRY_FEATURES} features")
+    if meta.get("architecture", 1) != ARCHITECTURE:
+        raise ValueError(f"{where}: set-actor architecture {meta.get('architecture', 1)}, "
+                         f"this build runs {ARCHITECTURE} (pooled context); train it again "
+                         f"with swarmctl train-set")
+    scorer = make_scorer(SetConfig(**meta["config"]))
+    scorer.load_state_dict(tensors)
+    return SetPolicy(scorer, env, name=meta["algo"])
+
+
+def set_policy_meta(directory: Path) -> dict[str, Any]:
+    meta = _set_meta(directory)
+    if meta is None:
+        raise ValueError(f"{directory}: not a set-actor policy")
+    return meta
 
 
 def load_set_policy(directory: Path) -> SetPolicy:
     from safetensors.torch import load_file
 
-    meta = _set_meta(directory)
-    if meta is None or meta.get("features") != ENTRY_FEATURES:
-        raise ValueError(f"{directory}: not a set-actor policy of {ENTRY_FEATURES} features")
-    scorer = make_scorer(SetConfig(**meta["config"]))
-    scorer.load_state_dict(load_file(directory / POLICY_WEIGHTS))
-    return SetPolicy(scorer, name=meta["algo"])
+    return set_policy_from(set_policy_meta(directory), load_file(directory / POLICY_WEIGHTS),
+                           str(directory))

@@ -134,7 +134,7 @@ def fit(steps: list[tuple[np.ndarray, int]], config: SetConfig, epochs: int, see
         for epoch in range(epochs):
             total, right, count = 0.0, 0, 0
             for tokens, valid, labels in _batches(steps, batch, rng):
-                scores = scorer(tokens).masked_fill(~valid, -1e9)
+                scores = scorer(tokens, valid).masked_fill(~valid, -1e9)
                 loss = torch.nn.functional.cross_entropy(scores, labels)
                 if isinstance(scorer, TokenDiffusion) and denoise_weight > 0:
                     x_0 = torch.full(valid.shape, -1.0)

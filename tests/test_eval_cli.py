@@ -106,8 +106,9 @@ def test_beyond_the_oracle_the_long_search_is_the_reference_and_the_rest_say_why
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert report["reference"] == "search-100x" and report["search_budget_ms"] == 1.0
-    assert list(report["methods"]) == ["gdm-set", "mlp-set", "greedy", "best-single",
-                                       "decoder-only", "set-prior", "search", "search-100x"]
+    assert list(report["methods"]) == ["gdm-set", "mlp-set", "gdm-set-rl", "mlp-set-rl",
+                                       "greedy", "best-single", "decoder-only", "set-prior",
+                                       "search", "search-100x"]
     assert report["methods"]["search-100x"]["utility_vs_reference"] == 1.0
     assert report["methods"]["search-100x"]["utility_vs_oracle"] is None
     unavailable = report["unavailable"]

@@ -125,3 +125,40 @@ def test_a_saved_policy_loads_with_the_same_scores(tmp_path: Path) -> None:
     tokens = np.random.default_rng(0).normal(size=(30, ENTRY_FEATURES)).astype(np.float32)
     assert np.array_equal(back.score(tokens), policy.score(tokens))
     assert back.name == "gdm-set"
+
+
+@pytest.mark.parametrize("actor", ["mlp", "diffusion"])
+def test_a_moves_score_reads_its_own_steps_moves_and_no_padding(actor: str) -> None:
+    """The pooled context: a move's score changes when another move of its step goes,
+    and does not when its step sits zero-padded in a batch beside a wider one."""
+    with torch.random.fork_rng():
+        torch.manual_seed(11)
+        scorer = make_scorer(SetConfig(actor=actor, hidden=16, diffusion_steps=2)).eval()
+        with torch.no_grad():
+            for p in scorer.parameters():
+                p.normal_(0.0, 0.5)
+    rng = np.random.default_rng(2)
+    a = torch.from_numpy(rng.normal(size=(7, ENTRY_FEATURES)).astype(np.float32))
+    b = torch.from_numpy(rng.normal(size=(12, ENTRY_FEATURES)).astype(np.float32))
+    batch = torch.zeros(2, 12, ENTRY_FEATURES)
+    batch[0, :7], batch[1] = a, b
+    valid = torch.zeros(2, 12, dtype=torch.bool)
+    valid[0, :7], valid[1] = True, True
+    with torch.no_grad():
+        alone, padded = scorer(a), scorer(batch, valid)
+        fewer = scorer(a[1:])
+    torch.testing.assert_close(padded[0, :7], alone, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(padded[1], scorer(b).detach(), rtol=1e-5, atol=1e-5)
+    assert (fewer - alone[1:]).abs().max() > 1e-3
+
+
+def test_a_first_round_set_policy_is_refused_with_the_way_out(tmp_path: Path) -> None:
+    import json
+
+    policy = untrained()
+    save_set_policy(tmp_path, policy.scorer, SetConfig(actor="mlp", hidden=16), "mlp-set", "t")
+    meta = json.loads((tmp_path / "policy.json").read_text())
+    del meta["architecture"]
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="architecture 1.*train it again"):
+        load_set_policy(tmp_path)

@@ -14,13 +14,13 @@ from rich.table import Table
 
 from swarmctl.errors import UserError
 
-LEARNED = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set")
-ANY_SWARM = ("gdm-set", "mlp-set")
+ANY_SWARM = ("gdm-set", "mlp-set", "gdm-set-rl", "mlp-set-rl")
+LEARNED = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", *ANY_SWARM)
 """Learned methods whose policies serve any N and DNN (`policies.set_actor`)."""
 SEARCHES = ("search", "search-100x")
 METHOD_NAMES = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set",
-                "greedy", "best-single", "decoder-only", "set-prior", "search", "search-100x",
-                "oracle")
+                "gdm-set-rl", "mlp-set-rl", "greedy", "best-single", "decoder-only", "set-prior",
+                "search", "search-100x", "oracle")
 """`policies.evaluate.METHODS`, restated for the help text without importing torch."""
 
 
@@ -73,6 +73,11 @@ def parse_model(text: str) -> tuple[str, int]:
               help="The any-swarm GDM policy (swarmctl train-set): directory or the shipped one.")
 @click.option("--mlp-set-policy", "mlp_set_policy", default="mlp-set", show_default=True,
               help="The any-swarm policy with an MLP scorer: directory or the shipped one.")
+@click.option("--set-rl-policy", "set_rl_policy", default="gdm-set-rl", show_default=True,
+              help="The any-swarm GDM policy learnt by reward alone (train-set --algo "
+                   "gdm-set-rl): directory or the shipped one.")
+@click.option("--mlp-set-rl-policy", "mlp_set_rl_policy", default="mlp-set-rl",
+              show_default=True, help="The same with an MLP scorer.")
 @click.option("--against", default="all", show_default=True,
               help=f"'all' or a comma list of: {', '.join(METHOD_NAMES)} (the reference is "
                    "always included: the oracle up to N = 12, else search-100x).")
@@ -90,7 +95,7 @@ def parse_model(text: str) -> tuple[str, int]:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_policy: str,
-             mlp_set_policy: str, against: str,
+             mlp_set_policy: str, set_rl_policy: str, mlp_set_rl_policy: str, against: str,
              uavs: int | None, model_name: str | None, search_ms: float | None,
              mission: Path | None, seed: int, states: int, as_json: bool, out: Path) -> None:
     """Every method on the same held-out states: mean utility as a fraction of the
@@ -102,6 +107,7 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
     from policies.evaluate import METHODS, plot_curves, plot_task_size, summarise
     from policies.oracle import ORACLE_MAX_UAVS
     from policies.train import EnvSpec
+    from swarmctl.cli.train_set import RL_LOG_NAME
 
     wanted = list(METHODS) if against == "all" else [m.strip() for m in against.split(",")]
     unknown = [m for m in wanted if m not in METHODS]
@@ -109,7 +115,8 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
         raise UserError(f"--against: unknown method(s) {', '.join(unknown)}; "
                         f"known: {', '.join(METHODS)}")
     sources = {"gdm-maddpg": policy, "gdm-maddpg-rl": rl_policy, "maddpg": maddpg,
-               "maddpg-pp": maddpg_pp, "gdm-set": set_policy, "mlp-set": mlp_set_policy}
+               "maddpg-pp": maddpg_pp, "gdm-set": set_policy, "mlp-set": mlp_set_policy,
+               "gdm-set-rl": set_rl_policy, "mlp-set-rl": mlp_set_rl_policy}
     unavailable: dict[str, str] = {}
     dirs: dict[str, list[Path]] = {}
     for m in (m for m in METHODS if m in wanted and m in LEARNED):
@@ -142,7 +149,7 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
     experts: dict[str, str] = {}
     for name, ds in list(dirs.items()):
         if name in ANY_SWARM:
-            experts[name] = "teacher"
+            experts[name] = "none" if name.endswith("-rl") else "teacher"
             continue
         for d in ds:
             meta = read_policy_meta(d)
@@ -182,6 +189,11 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
                                                          for d in ds)}
         if curves:
             plot_curves(curves, out / "fig6_training.png", "training reward (Fig. 6b)")
+        rl = {m: ds for m, ds in dirs.items() if any((d / RL_LOG_NAME).exists() for d in ds)}
+        if rl:
+            plot_curves(rl, out / "fig6_set_rl.png", "pure RL: the arg-max policy's gain over "
+                        "assigning nothing, validation states", column="validation_gain",
+                        window=1, log=RL_LOG_NAME, x="round")
     except OSError as exc:
         raise UserError(f"{out}: cannot write results ({exc.strerror or exc})") from None
     if as_json:

@@ -9,14 +9,17 @@ import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Any
 
 import click
 
 from swarmctl.errors import UserError
 
-ALGOS = {"gdm-set": "diffusion", "mlp-set": "mlp"}
-"""CLI name -> scorer kind."""
+ALGOS = {"gdm-set": "diffusion", "mlp-set": "mlp", "gdm-set-rl": "diffusion",
+         "mlp-set-rl": "mlp"}
+"""CLI name -> scorer kind; the -rl ones learn by reward alone (`policies.set_rl`)."""
 LOG_NAME = "fit.csv"
+RL_LOG_NAME = "rl.csv"
 
 
 def parse_sizes(text: str, option: str = "--sizes", high: int = 64) -> tuple[int, ...]:
@@ -32,12 +35,16 @@ def parse_sizes(text: str, option: str = "--sizes", high: int = 64) -> tuple[int
 
 @click.command("train-set")
 @click.option("--algo", type=click.Choice(list(ALGOS)), default="gdm-set", show_default=True,
-              help="gdm-set: the diffusion (GDM) scorer; mlp-set: an MLP scorer.")
+              help="gdm-set: the diffusion (GDM) scorer; mlp-set: an MLP scorer; -rl: the "
+                   "same, learnt from the reward alone, with no teacher.")
+@click.option("--rounds", type=click.IntRange(1), default=150, show_default=True,
+              help="-rl only: rounds of rollouts and updates.")
 @click.option("--decisions", type=click.IntRange(1), default=4000, show_default=True,
               help="Teacher-labelled decisions (states) to learn from.")
 @click.option("--epochs", type=click.IntRange(1), default=25, show_default=True)
-@click.option("--sizes", default="2,3,4,5,6,7,8,9,10,11,12,16,24,32", show_default=True,
-              help="Swarm sizes the states are drawn from (the oracle teaches up to 12).")
+@click.option("--sizes", default=None,
+              help="Swarm sizes the states are drawn from (the oracle teaches up to 12). "
+                   "[default: 2-12,16,24,32; with -rl also 48,64]")
 @click.option("--teacher-width", type=click.IntRange(1, 4096), default=32, show_default=True,
               help="Widest beam-search pass of the teacher beyond N = 12.")
 @click.option("--steps", "diffusion_steps", type=click.IntRange(1, 100), default=5,
@@ -45,25 +52,52 @@ def parse_sizes(text: str, option: str = "--sizes", high: int = 64) -> tuple[int
 @click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True)
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--out", type=click.Path(path_type=Path), required=True)
-def train_set_cmd(algo: str, decisions: int, epochs: int, sizes: str, teacher_width: int,
-                  diffusion_steps: int, hidden: int, seed: int, out: Path) -> None:
+def train_set_cmd(algo: str, rounds: int, decisions: int, epochs: int, sizes: str | None,
+                  teacher_width: int, diffusion_steps: int, hidden: int, seed: int,
+                  out: Path) -> None:
     """Label states with the teacher, then fit the scorer; writes policy.json,
-    policy.safetensors and fit.csv (one row per epoch)."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    policy.safetensors and fit.csv (one row per epoch). With an -rl algo, no teacher: the
+    scorer learns from the U its own pipelines reach (rl.csv, one row per round)."""
 
     from policies.set_actor import SetConfig, save_set_policy
-    from policies.set_train import TeacherSpec, collect, fit
 
-    spec = replace(TeacherSpec(), sizes=parse_sizes(sizes), search_width=teacher_width)
     config = SetConfig(actor=ALGOS[algo], hidden=hidden, diffusion_steps=diffusion_steps)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"{out}: cannot create ({exc.strerror or exc})") from None
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("{task.fields[note]}"), TimeElapsedColumn())
+    made_by = "swarmctl " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["train-set"] else ""
     start = time.perf_counter()
-    with Progress(*columns) as progress:
+    if algo.endswith("-rl"):
+        from policies.set_rl import RL_SIZES
+
+        drawn = RL_SIZES if sizes is None else parse_sizes(sizes)
+        extra = _reinforce(config, rounds, drawn, seed, out)
+    else:
+        from policies.set_train import TeacherSpec
+
+        drawn = TeacherSpec().sizes if sizes is None else parse_sizes(sizes)
+        extra = _imitate(config, decisions, epochs, drawn, teacher_width, seed, out)
+    extra["wall_s"] = round(time.perf_counter() - start, 1)
+    save_set_policy(out, extra.pop("scorer"), config, algo, made_by, {**extra, "seed": seed})
+    click.echo(f"wrote {out}/: policy.json, policy.safetensors, "
+               f"{RL_LOG_NAME if algo.endswith('-rl') else LOG_NAME} "
+               f"({time.perf_counter() - start:.0f} s)")
+
+
+def _progress() -> Any:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[note]}"), TimeElapsedColumn())
+
+
+def _imitate(config: Any, decisions: int, epochs: int, sizes: tuple[int, ...],
+             teacher_width: int, seed: int, out: Path) -> dict[str, Any]:
+    from policies.set_train import TeacherSpec, collect, fit
+
+    spec = replace(TeacherSpec(), sizes=sizes, search_width=teacher_width)
+    with _progress() as progress:
         label = progress.add_task("teacher", total=decisions, note="")
         steps = collect(spec, decisions, seed,
                         lambda k: progress.update(label, completed=k + 1))
@@ -71,25 +105,48 @@ def train_set_cmd(algo: str, decisions: int, epochs: int, sizes: str, teacher_wi
         epoch_bar = progress.add_task("fit", total=epochs, note="")
         logs = []
 
-        def shown(log) -> None:
+        def shown(log: Any) -> None:
             logs.append(log)
             progress.update(epoch_bar, completed=log.epoch + 1,
                             note=f"loss {log.loss:.3f}, teacher's move {100 * log.accuracy:.1f} %")
 
         scorer, _ = fit(steps, config, epochs, seed, on_epoch=shown)
-    made_by = "swarmctl " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["train-set"] else ""
+    _write_csv(out / LOG_NAME, logs)
     teacher = {"sizes": list(spec.sizes), "models": [list(m) for m in spec.models],
                "oracle_max_uavs": spec.oracle_max_uavs, "search_width": teacher_width}
-    save_set_policy(out, scorer, config, algo, made_by,
-                    {"teacher": teacher, "decisions": decisions, "steps": len(steps),
-                     "epochs": epochs, "seed": seed,
-                     "wall_s": round(time.perf_counter() - start, 1)})
-    with (out / LOG_NAME).open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, ["epoch", "loss", "accuracy", "wall_s"])
+    return {"scorer": scorer, "teacher": teacher, "decisions": decisions, "steps": len(steps),
+            "epochs": epochs}
+
+
+def _reinforce(config: Any, rounds: int, sizes: tuple[int, ...], seed: int, out: Path
+               ) -> dict[str, Any]:
+    from policies.set_rl import RLConfig, train_rl
+
+    rl = RLConfig(rounds=rounds, sizes=sizes)
+    with _progress() as progress:
+        bar = progress.add_task("rounds", total=rounds, note="")
+        logs = []
+
+        def shown(log: Any) -> None:
+            logs.append(log)
+            note = f"gain over nothing {log.gain:.4f}"
+            if log.validation_gain == log.validation_gain:
+                note += f", validation {log.validation_gain:.4f}"
+            progress.update(bar, completed=log.round + 1, note=note)
+
+        scorer, _ = train_rl(rl, config, seed, on_round=shown)
+    _write_csv(out / RL_LOG_NAME, logs)
+    learner = {k: v for k, v in asdict(rl).items() if k not in ("sizes", "models")}
+    return {"scorer": scorer, "teacher": None, "rl": learner, "sizes": list(sizes),
+            "models": [list(m) for m in rl.models]}
+
+
+def _write_csv(path: Path, logs: list[Any]) -> None:
+    rows = [asdict(log) for log in logs]
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, list(rows[0]) if rows else [])
         writer.writeheader()
-        writer.writerows(asdict(log) for log in logs)
-    click.echo(f"wrote {out}/: policy.json, policy.safetensors, {LOG_NAME} "
-               f"({time.perf_counter() - start:.0f} s)")
+        writer.writerows(rows)
 
 
 def register(app: click.Group, bench: click.Group) -> None:
