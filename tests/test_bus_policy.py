@@ -31,15 +31,15 @@ META = PolicyMeta(version=4, architecture="gdm-actor", obs_shape=(17,), act_shap
 WEIGHTS = save({"eps.0.weight": torch.arange(6.0).reshape(2, 3), "eps.0.bias": torch.ones(2)})
 
 
-def _reason(data: bytes, **kwargs) -> str:
+def _reason(data: bytes, key: bytes = KEY, obs: tuple[int, ...] = (17,),
+            act: tuple[int, ...] = (25,), architecture: str = "gdm-actor") -> str:
     with pytest.raises(PolicyRejected) as info:
-        verify(data, kwargs.pop("key", KEY), kwargs.pop("obs", (17,)), kwargs.pop("act", (25,)),
-               **kwargs)
+        verify(data, key, {architecture: (obs, act)})
     return info.value.reason
 
 
 def test_signed_policy_verifies_and_carries_weights_and_metadata() -> None:
-    msg = verify(sign(META, WEIGHTS, KEY), KEY, (17,), (25,), architecture="gdm-actor")
+    msg = verify(sign(META, WEIGHTS, KEY), KEY, {"gdm-actor": ((17,), (25,))})
     assert msg.meta == META
     assert torch.equal(load(msg.weights)["eps.0.weight"], torch.arange(6.0).reshape(2, 3))
 
@@ -87,7 +87,7 @@ def test_an_oversized_push_is_refused_before_its_signature_is_computed() -> None
     assert _reason(huge) == "too-large"
     assert _reason(huge, key=b"x" * 32) == "too-large"
     big = save({"w": torch.zeros(1 << 20)})  # 4 MiB of real weights pass
-    assert verify(sign(META, big, KEY), KEY, (17,), (25,)).meta == META
+    assert verify(sign(META, big, KEY), KEY, {"gdm-actor": ((17,), (25,))}).meta == META
 
 
 @pytest.mark.parametrize("extra", [{"act_shape": None}, {"note": "x"}, {"obs_shape": [17.0]}])
@@ -179,12 +179,15 @@ def test_a_swap_during_a_decision_takes_effect_at_the_next_one() -> None:
 
 
 def test_acks_round_trip_and_bad_acks_are_refused() -> None:
-    ok, refused = PolicyAck(3, 5, 5), PolicyAck(4, 4, 5, reason="bad-signature")
+    ok = PolicyAck(3, 5, 5, digest="00ff00ff00ff00ff")
+    refused = PolicyAck(4, 4, 5, reason="bad-signature", digest="1234")
     assert decode_ack(encode_ack(ok)) == ok and ok.accepted
     assert decode_ack(encode_ack(refused)) == refused and not refused.accepted
     for bad in (b"{", b"[]", b'{"vehicle":1}',
-                b'{"vehicle":-1,"running":1,"pushed":1,"reason":null}',
-                b'{"vehicle":1,"running":true,"pushed":1,"reason":null}',
-                b'{"vehicle":1,"running":1,"pushed":1,"reason":7}'):
+                b'{"vehicle":1,"running":1,"pushed":1,"reason":null}',
+                b'{"vehicle":-1,"running":1,"pushed":1,"reason":null,"digest":""}',
+                b'{"vehicle":1,"running":true,"pushed":1,"reason":null,"digest":""}',
+                b'{"vehicle":1,"running":1,"pushed":1,"reason":7,"digest":""}',
+                b'{"vehicle":1,"running":1,"pushed":1,"reason":null,"digest":7}'):
         with pytest.raises(ValueError, match="policy ack"):
             decode_ack(bad)

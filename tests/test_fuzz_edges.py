@@ -179,7 +179,7 @@ def _policy() -> bytes:
 @given(st.one_of(st.binary(max_size=300), mutated(_policy())))
 def test_the_policy_verifier_refuses_with_its_own_error_only(data: bytes) -> None:
     try:
-        message = verify(data, KEY, (4,), (2,), architecture="gdm-actor")
+        message = verify(data, KEY, {"gdm-actor": ((4,), (2,))})
     except PolicyRejected:
         return
     assert data == _policy() and message.meta == META  # only the untouched message passes

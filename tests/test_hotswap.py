@@ -56,7 +56,7 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub], auth=dnn.credentials))
         pusher = Pusher(session, dnn.spec.run)
         # A fresh peer's first put can go out before its routes to every vehicle exist: resend.
-        refused, _ = pusher.push(tampered, 2, set(range(4)), timeout_s=5, resend_s=0.5)
+        refused, _ = pusher.push(tampered, set(range(4)), timeout_s=5, resend_s=0.5)
         assert {v: (a.running, a.reason) for v, a in refused.items()} == {
             v: (1, "bad-signature") for v in range(4)}
         # Signed, the right shapes, but an architecture no vehicle builds (issue 17, case 5),
@@ -64,7 +64,7 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         other = "diffusion" if arch == "mlp" else "mlp"
         for declared, reason in (("not-an-actor", "architecture-mismatch"),
                                  (other, "bad-policy")):
-            refused, _ = pusher.push(sign(PolicyMeta(3, declared, obs, act), weights, KEY), 3,
+            refused, _ = pusher.push(sign(PolicyMeta(3, declared, obs, act), weights, KEY),
                                      set(range(4)), timeout_s=5, resend_s=0.5)
             assert {v: (a.running, a.reason) for v, a in refused.items()} == {
                 v: (1, reason) for v in range(4)}
@@ -93,3 +93,39 @@ def test_a_vehicle_process_loads_the_policy_builder_before_any_push() -> None:
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, timeout=120)
     assert out.stdout.split() == ["policies.checkpoint", "policies.maddpg"]
+
+
+def test_an_any_swarm_policy_swaps_into_a_running_swarm(tmp_path: Path) -> None:
+    """A set policy's interface (one token in, one score out) fits a run of any size: it is
+    pushed, verified and built by every vehicle, and the leader decides with it."""
+    import torch
+
+    from policies.set_actor import SetConfig, SetPolicy, make_scorer, save_set_policy
+
+    key_file = tmp_path / "policy.key"
+    key_file.write_bytes(KEY + b"\n")
+    key_file.chmod(0o600)
+    torch.manual_seed(0)
+    save_set_policy(tmp_path / "set", make_scorer(SetConfig(actor="mlp", hidden=16)),
+                    SetConfig(actor="mlp", hidden=16), "mlp-set", "tests")
+    mission = demo_mission()
+    with DnnRun(mission, plan(mission), BusOptions(policy_key=key_file), tmp_path) as dnn:
+        stage = dnn.stage
+        assert stage is not None
+
+        async def fly(target: str) -> None:
+            await stage.wait_ready()
+            await stage.on_target(reached(mission, target))
+
+        asyncio.run(fly("T1"))
+        pushed = CliRunner().invoke(app, ["policy", "push", str(tmp_path / "set"), "--key",
+                                          str(key_file), "--bus-file",
+                                          str(tmp_path / "bus.json"), "--json"])
+        assert pushed.exit_code == 0, pushed.output
+        acks = json.loads(pushed.output.splitlines()[-1])
+        assert acks == {str(v): {"running": 1, "pushed": 1, "reason": None} for v in range(4)}
+        asyncio.run(fly("T2"))
+        assert isinstance(stage.slot.decide(lambda p: p)[0], SetPolicy)
+        summary = stage.summary()
+    assert summary["policy_versions"] == {"0": 2, "1": 2}
+    assert summary["completed"] == summary["tasks"] == 4 and summary["lost"] == 0

@@ -125,7 +125,7 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
         version = version or max(a.running for a in status.values()) + 1
         pusher = Pusher(session, run)
         acks, took = pusher.push(sign(PolicyMeta(version, arch, obs, act), weights, key),
-                                 version, set(status), timeout)
+                                 set(status), timeout)
         pusher.close()
     finally:
         session.close()

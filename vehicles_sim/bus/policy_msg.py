@@ -18,7 +18,7 @@ import json
 import struct
 import threading
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Generic, TypeVar
@@ -131,15 +131,13 @@ def _meta(raw: bytes) -> PolicyMeta:
                       _shape(meta.get("act_shape"), "act_shape"))
 
 
-def verify(
-    data: bytes,
-    key: bytes,
-    obs_shape: tuple[int, ...],
-    act_shape: tuple[int, ...],
-    architecture: str | tuple[str, ...] | None = None,
-) -> PolicyMessage:
+Interfaces = Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]]
+"""The architectures a vehicle can build, each with the observation and action shapes its
+policy must have."""
+
+
+def verify(data: bytes, key: bytes, interfaces: Interfaces) -> PolicyMessage:
     """Check signature, then the interface the vehicle runs; `PolicyRejected` says why not.
-    `architecture` is the one the vehicle runs, or the several it can build.
 
     The signature is checked before anything in the message is trusted, so a forged
     metadata block is reported as a bad signature, not as a shape mismatch.
@@ -162,10 +160,10 @@ def verify(
     if not hmac.compare_digest(mac, hmac.digest(key, signed, "sha256")):
         raise PolicyRejected("bad-signature", "HMAC-SHA256 does not match (tampered or wrong key)")
     meta = _meta(signed[_PREFIX.size : _PREFIX.size + meta_len])
-    runs = (architecture,) if isinstance(architecture, str) else architecture
-    if runs is not None and meta.architecture not in runs:
-        raise PolicyRejected("architecture-mismatch",
-                             f"{meta.architecture!r}, this vehicle runs {' or '.join(runs)}")
+    if meta.architecture not in interfaces:
+        raise PolicyRejected("architecture-mismatch", f"{meta.architecture!r}, this vehicle "
+                             f"runs {' or '.join(sorted(interfaces))}")
+    obs_shape, act_shape = interfaces[meta.architecture]
     if meta.obs_shape != tuple(obs_shape) or meta.act_shape != tuple(act_shape):
         raise PolicyRejected("shape-mismatch",
                              f"observation {meta.obs_shape} / action {meta.act_shape}, this "
@@ -237,15 +235,26 @@ class PolicyAck:
     pushed: int
     reason: str | None = None
     """None when `pushed` was installed (or already ran); else a `PolicyRejected.reason`."""
+    digest: str = ""
+    """`message_digest` of the message this answers ("" for a status reply): a refused
+    message's version cannot be trusted, so this is how a pusher tells the answer to its
+    own push from a late answer to an earlier one (a re-sent tampered push's
+    `bad-signature` was once taken for the next push's)."""
 
     @property
     def accepted(self) -> bool:
         return self.reason is None
 
 
+def message_digest(data: bytes) -> str:
+    """The first 8 bytes of the SHA-256 of a policy message, in hex."""
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
 def encode_ack(ack: PolicyAck) -> bytes:
     return json.dumps({"vehicle": ack.vehicle, "running": ack.running, "pushed": ack.pushed,
-                       "reason": ack.reason}, separators=(",", ":")).encode()
+                       "reason": ack.reason, "digest": ack.digest},
+                      separators=(",", ":")).encode()
 
 
 def decode_ack(data: bytes) -> PolicyAck:
@@ -254,11 +263,15 @@ def decode_ack(data: bytes) -> PolicyAck:
         raw = json.loads(data)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"policy ack is not JSON: {exc}") from None
-    if not isinstance(raw, dict) or set(raw) != {"vehicle", "running", "pushed", "reason"}:
-        raise ValueError(f"policy ack must hold vehicle, running, pushed, reason: {raw!r}")
+    if not isinstance(raw, dict) or set(raw) != {"vehicle", "running", "pushed", "reason",
+                                                 "digest"}:
+        raise ValueError(f"policy ack must hold vehicle, running, pushed, reason, digest: "
+                         f"{raw!r}")
+    if not isinstance(raw["digest"], str) or len(raw["digest"]) > 64:
+        raise ValueError(f"policy ack digest must be a short string: {raw!r}")
     ints = [raw[k] for k in ("vehicle", "running", "pushed")]
     if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in ints):
         raise ValueError(f"policy ack ids and versions must be integers >= 0: {raw!r}")
     if raw["reason"] is not None and not isinstance(raw["reason"], str):
         raise ValueError(f"policy ack reason must be a string or null: {raw!r}")
-    return PolicyAck(*ints, reason=raw["reason"])
+    return PolicyAck(*ints, reason=raw["reason"], digest=raw["digest"])

@@ -24,6 +24,14 @@ from policies.checkpoint import (
 )
 from policies.maddpg import ActorPolicy
 from policies.policy import Policy
+from policies.set_actor import KIND as SET_KIND
+from policies.set_actor import (
+    SET_SHAPES,
+    is_set_policy,
+    set_architecture,
+    set_policy_from,
+    set_policy_meta,
+)
 
 POLICY_JSON = "policy.json"
 """The safetensors metadata entry holding the checkpoint's `policy.json` text."""
@@ -33,13 +41,19 @@ Shape = tuple[int, ...]
 
 
 def checkpoint_weights(directory: str | Path) -> tuple[bytes, str, Shape, Shape]:
-    """A policy checkpoint directory (or a shipped name) as message weights.
+    """A policy checkpoint directory (or a shipped name) as message weights: fixed-size or
+    any-swarm (`policies.set_actor`).
 
     Returns the safetensors bytes, the architecture name and the observation / action shapes
     a vehicle checks before it swaps.
     """
+    root = resolve_policy_dir(directory)
+    tensors = load_file(str(root / POLICY_WEIGHTS))
+    if is_set_policy(root):
+        meta_json = set_policy_meta(root)
+        data = save(tensors, metadata={POLICY_JSON: json.dumps(meta_json)})
+        return (data, set_architecture(meta_json["config"]["actor"]), *SET_SHAPES)
     meta = read_policy_meta(directory)
-    tensors = load_file(str(resolve_policy_dir(directory) / POLICY_WEIGHTS))
     data = save(tensors, metadata={POLICY_JSON: meta.to_json()})
     return data, meta.config.actor, (meta.obs_dim,), (meta.n_actions,)
 
@@ -61,6 +75,13 @@ def policy_from_weights(data: bytes, architecture: str | None = None, *,
     text = _metadata(data).get(POLICY_JSON)
     if text is None:
         raise ValueError(f"the weights carry no {POLICY_JSON} metadata")
+    described = json.loads(text)
+    if isinstance(described, dict) and described.get("kind") == SET_KIND:
+        actor = set_architecture(str(described.get("config", {}).get("actor")))
+        if architecture is not None and actor != architecture:
+            raise ValueError(f"the message declares a {architecture!r} actor, its weights "
+                             f"describe a {actor!r} one")
+        return set_policy_from(described, load(data), "pushed weights", env)
     meta = PolicyMeta.from_json(text)
     if architecture is not None and meta.config.actor != architecture:
         raise ValueError(f"the message declares a {architecture!r} actor, its weights "

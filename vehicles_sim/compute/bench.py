@@ -329,7 +329,7 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
         worker = threading.Thread(target=decide)
         worker.start()
         for v, message in enumerate(messages, start=1):
-            acks, t = pusher.push(message, v, set(range(n)), timeout_s=10)
+            acks, t = pusher.push(message, set(range(n)), timeout_s=10)
             if not all(acks.get(u) and acks[u].running == v for u in range(n)):
                 raise RuntimeError(f"version {v}: not every vehicle acked it: {acks}")
             took.append(t)

@@ -19,13 +19,16 @@ from typing import Any, get_args
 import zenoh
 
 from policies.actors import ActorKind
+from policies.set_actor import SET_SHAPES, set_architecture
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.policy_msg import (
+    Interfaces,
     PolicyAck,
     PolicyRejected,
     PolicySlot,
     encode_ack,
+    message_digest,
     verify,
 )
 from vehicles_sim.bus.session import LoggedCallback, declare_publisher, declare_subscriber
@@ -36,8 +39,12 @@ NO_KEY = "no-key"
 """Ack reason of a vehicle started without a policy key: it cannot check any signature."""
 BUILD_FAILED = "bad-policy"
 """Ack reason when verified weights do not load into the actor they describe."""
-ARCHITECTURES = get_args(ActorKind)
-"""The actor kinds `policies.checkpoint.build_actor` can rebuild."""
+def interfaces(obs_shape: tuple[int, ...], act_shape: tuple[int, ...]) -> Interfaces:
+    """What a vehicle of this run can swap in: the fixed-size actor kinds
+    `policies.checkpoint.build_actor` rebuilds, with the run's shapes, and the any-swarm
+    scorers, whose one token in and one score out fit every run."""
+    fixed = {kind: (obs_shape, act_shape) for kind in get_args(ActorKind)}
+    return {**fixed, **{set_architecture(kind): SET_SHAPES for kind in get_args(ActorKind)}}
 
 
 def status_key(run: str, vehicle: int) -> str:
@@ -79,7 +86,7 @@ class PolicyAgent:
         try:
             if self._key is None:
                 raise PolicyRejected(NO_KEY, "this vehicle was started without a policy key")
-            msg = verify(data, self._key, *self._shapes, architecture=ARCHITECTURES)
+            msg = verify(data, self._key, interfaces(*self._shapes))
             pushed = msg.meta.version
             if msg.meta.version != self.slot.version:
                 try:
@@ -94,8 +101,9 @@ class PolicyAgent:
             self.rejections.append((pushed, exc.reason))
             log.warning("vehicle %d: %s; still running version %d", self.vehicle, exc,
                         self.slot.version)
-            return PolicyAck(self.vehicle, self.slot.version, pushed or 0, exc.reason)
-        return PolicyAck(self.vehicle, self.slot.version, pushed)
+            return PolicyAck(self.vehicle, self.slot.version, pushed or 0, exc.reason,
+                             message_digest(data))
+        return PolicyAck(self.vehicle, self.slot.version, pushed, digest=message_digest(data))
 
     def _on_status(self, query: zenoh.Query) -> None:
         version = self.slot.version

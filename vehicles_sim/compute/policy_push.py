@@ -14,7 +14,7 @@ import zenoh
 
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.keys import Kind
-from vehicles_sim.bus.policy_msg import PolicyAck, decode_ack
+from vehicles_sim.bus.policy_msg import PolicyAck, decode_ack, message_digest
 from vehicles_sim.bus.session import declare_publisher, declare_subscriber
 from vehicles_sim.compute.policy_agent import status_pattern
 
@@ -56,29 +56,30 @@ class Pusher:
         self._pub = declare_publisher(session, keys.policy(run), Kind.POLICY)
         self._cond = threading.Condition()
         self._acks: dict[int, PolicyAck] = {}
+        self._digest = ""
         self._sub = declare_subscriber(session, keys.policy_ack_pattern(run), self._on_ack)
 
     def _on_ack(self, sample: zenoh.Sample) -> None:
         ack = decode_ack(sample.payload.to_bytes())
         with self._cond:
-            self._acks[ack.vehicle] = ack
-            self._cond.notify_all()
+            if ack.digest == self._digest:  # an answer to this push, not a late one
+                self._acks[ack.vehicle] = ack
+                self._cond.notify_all()
 
-    def push(self, message: bytes, version: int, vehicles: set[int], timeout_s: float = 5.0,
+    def push(self, message: bytes, vehicles: set[int], timeout_s: float = 5.0,
              resend_s: float = 1.0) -> tuple[dict[int, PolicyAck], float]:
-        """Send `message` (pushed `version`) until each of `vehicles` acked it or time ran out.
+        """Send `message` until each of `vehicles` acked it or time ran out.
 
         Returns the acks and the seconds from the first send to the last ack.
         """
         with self._cond:
-            self._acks = {}
+            self._acks, self._digest = {}, message_digest(message)
         start = time.perf_counter()
         deadline, last = start + timeout_s, start
         self._pub.put(message)
 
         def answered() -> bool:
-            return all(v in self._acks and self._acks[v].pushed in (version, 0)
-                       for v in vehicles)
+            return all(v in self._acks for v in vehicles)
 
         with self._cond:
             while not answered():
