@@ -8,6 +8,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from swarmctl.flight_energy import FlightEnergy
 from swarmctl.mission import Mission
 from swarmctl.mission_builder import build_missions
 from swarmctl.plan_files import Home, write_qgc_plan, write_wpl
@@ -26,8 +27,10 @@ def _summary(route: Route) -> dict[str, Any]:
     return {"sequence": list(route.sequence), "cost": route.cost, "distance_m": route.distance_m}
 
 
-def plan_json(route: Route, greedy: Route, planner_s: float) -> dict[str, Any]:
-    """The plan.json document: the issue's fields, plus stops with their hover times."""
+def plan_json(route: Route, greedy: Route, planner_s: float,
+              energy: FlightEnergy | None = None) -> dict[str, Any]:
+    """The plan.json document: the issue's fields, plus stops with their hover times and the
+    flight's energy beside the battery."""
     return {
         "mission": route.mission,
         "method": route.method,
@@ -46,18 +49,20 @@ def plan_json(route: Route, greedy: Route, planner_s: float) -> dict[str, Any]:
         "hover_s": sum(s.hover_s for s in route.stops),
         "planner_s": planner_s,
         "baseline": {"greedy": {**_summary(greedy), "gain_pct": gain_pct(route, greedy)}},
+        **({} if energy is None else {"flight_energy": energy.to_dict()}),
     }
 
 
 def write_plan_outputs(out: Path, mission: Mission, route: Route, greedy: Route,
-                       planner_s: float) -> tuple[Path, ...]:
+                       planner_s: float, energy: FlightEnergy | None = None
+                       ) -> tuple[Path, ...]:
     """Write the four files for the leader's route into `out` (created if missing): all
     four into a temporary directory beside them first, then each moved into place, so a
     failure leaves no half-written or stale-beside-new set."""
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out, prefix=".plan-") as tmp:
         staged = tuple(Path(tmp) / f for f in FILES)
-        document = plan_json(route, greedy, planner_s)
+        document = plan_json(route, greedy, planner_s, energy)
         staged[0].write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
         write_route_png(staged[1], route, greedy)
         leader = build_missions(route, mission)[0]

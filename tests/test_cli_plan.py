@@ -119,3 +119,24 @@ def test_a_failing_write_leaves_the_old_outputs_whole(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="JSON"):
         write_plan_outputs(tmp_path, mission, broken, greedy, 0.2)
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_a_flight_no_vehicle_could_finish_is_flagged(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 17, case 10: the paper's W = 50 route is about 576 Wh of flight, and the
+    vehicles' default 100 Wh battery turns home at 20 %. It is still planned, and said."""
+    from swarmctl.flight_energy import flight_energy
+    from swarmctl.mission import load_mission
+    from swarmctl.planner.routes import plan
+
+    assert main(["plan", str(ROOT / "missions" / "paper-w50.yaml"), "--out", str(tmp_path)]) == 0
+    said = " ".join(capsys.readouterr().out.split())
+    assert "warning: the planned flight needs about" in said and "no vehicle would finish" in said
+    energy = json.loads((tmp_path / "plan.json").read_text())["flight_energy"]
+    assert not energy["feasible"] and energy["energy_wh"] > 0.8 * energy["battery_wh"]
+    mission = load_mission(ROOT / "missions" / "paper-w50.yaml")
+    big = flight_energy(plan(mission), mission, battery_wh=2000.0)
+    assert big.feasible and big.warning() is None
+    assert big.energy_wh == pytest.approx(energy["energy_wh"])
+    assert main(["plan", str(ROOT / "missions" / "demo.yaml"), "--out", str(tmp_path)]) == 0
+    assert "warning" not in capsys.readouterr().out

@@ -26,6 +26,7 @@ LARGE = {200: (5, 3.0), 1000: (3, 10.0)}
               default=None, help="Override the mission's planner.method.")
 def plan_cmd(file: Path, out: Path, method: str | None) -> None:
     """Plan the route of mission FILE and write it for QGroundControl and MAVProxy."""
+    from swarmctl.flight_energy import flight_energy
     from swarmctl.mission import load_mission
     from swarmctl.plan_outputs import gain_pct, write_plan_outputs
     from swarmctl.planner.routes import plan
@@ -35,8 +36,9 @@ def plan_cmd(file: Path, out: Path, method: str | None) -> None:
     route = plan(mission, method)
     planner_s = time.perf_counter() - t0
     greedy = plan(mission, "greedy")
+    energy = flight_energy(route, mission)
     try:
-        paths = write_plan_outputs(out, mission, route, greedy, planner_s)
+        paths = write_plan_outputs(out, mission, route, greedy, planner_s, energy)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the plan ({exc.strerror or exc})") from None
     console = Console()
@@ -58,6 +60,8 @@ def plan_cmd(file: Path, out: Path, method: str | None) -> None:
         f"greedy: F = {greedy.cost:,.1f}   distance = {greedy.distance_m / 1000:.3f} km   "
         f"gain over greedy: {gain_pct(route, greedy):.1f} % in F", highlight=False, markup=False)
     console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False, markup=False)
+    if (warning := energy.warning()) is not None:
+        console.print("[yellow]warning[/]: " + escape(warning), highlight=False)
 
 
 @click.group("missions")

@@ -162,6 +162,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             processes: bool, connect: str | None, bus_credentials: Path | None,
             policy: str | None, policy_key: Path | None, dnn: bool) -> None:
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report."""
+    from swarmctl.flight_energy import flight_energy
     from swarmctl.flight_run import RunOptions, write_outputs
     from swarmctl.mission import load_mission
     from swarmctl.plan_outputs import write_plan_outputs
@@ -179,10 +180,13 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
     try:
         try:
-            write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s)
+            energy = flight_energy(route, mission, battery_wh if not attach else None)
+            write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s, energy)
         except OSError as exc:
             raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
         console = Console()
+        if (warning := energy.warning()) is not None:
+            console.print("[yellow]warning[/]: " + escape(warning), highlight=False)
         if processes and attach:
             raise UserError("--processes starts the vehicles, --attach flies running ones: "
                             "pick one")
