@@ -113,12 +113,14 @@ async def execute(mission: Mission, route: Route, opts: RunOptions,
 
 def write_outputs(out: Path, record: FlightRecord, speedup: float) -> dict[str, Any]:
     """report.json and flight.png into `out` (the tlog was written during the flight)."""
+    from swarmctl.atomic import replace_atomically
     from swarmctl.flight_plot import write_flight_png
 
     report = build_report(record, speedup)
+    text = json.dumps(report, indent=2) + "\n"
     try:
-        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-        write_flight_png(out / "flight.png", record)
+        replace_atomically(out / "report.json", lambda tmp: tmp.write_text(text))
+        replace_atomically(out / "flight.png", lambda tmp: write_flight_png(tmp, record))
     except OSError as exc:
         raise UserError(f"{out}: cannot write the report ({exc.strerror or exc})") from None
     return report

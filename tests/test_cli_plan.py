@@ -140,3 +140,21 @@ def test_a_flight_no_vehicle_could_finish_is_flagged(
     assert big.energy_wh == pytest.approx(energy["energy_wh"])
     assert main(["plan", str(ROOT / "missions" / "demo.yaml"), "--out", str(tmp_path)]) == 0
     assert "warning" not in capsys.readouterr().out
+
+
+def test_a_report_file_is_replaced_whole_or_not_at_all(tmp_path: Path) -> None:
+    """Issue 17, what to build 4: a writer that fails half way leaves the old file."""
+    from swarmctl.atomic import replace_atomically
+
+    target = tmp_path / "report.json"
+    target.write_text("old\n")
+
+    def half(tmp: Path) -> None:
+        tmp.write_text("new, half wri")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError, match="No space"):
+        replace_atomically(target, half)
+    assert target.read_text() == "old\n" and sorted(tmp_path.iterdir()) == [target]
+    replace_atomically(target, lambda tmp: tmp.write_text("new\n"))
+    assert target.read_text() == "new\n" and sorted(tmp_path.iterdir()) == [target]
