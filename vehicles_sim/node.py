@@ -13,10 +13,11 @@ import logging
 import os
 import signal
 import sys
-import threading
 from pathlib import Path
 
 from vehicles_sim.swarm import Swarm, SwarmConfig
+
+STOP_SIGNALS = {signal.SIGTERM, signal.SIGINT}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -69,6 +70,11 @@ def main(argv: list[str] | None = None) -> None:
     from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
 
     args = _parser().parse_args(argv)
+    # Taken by sigwait below, never by a handler: a handler that sets an Event the main
+    # thread waits on can run while that thread holds the Event's lock, and deadlocks
+    # (a vehicle outlived its killed run 1 time in 8). Blocked before any thread starts,
+    # so every thread inherits the mask and the signals stay pending for sigwait.
+    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     die_with_parent()
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format=f"vehicle {args.index}: %(levelname)s %(message)s")
@@ -82,16 +88,13 @@ def main(argv: list[str] | None = None) -> None:
     auth = BusCredentials.load(args.bus_credentials) if args.bus_credentials else None
     config = (client_config(args.connect[0], auth=auth) if args.router
               else peer_config(args.listen, args.connect, auth=auth))
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
     session = open_session(config)
     swarm.start()
     compute = VehicleCompute(session, spec, args.index, {args.model: spec.build_model()}, key,
                              policy_agent=not args.no_policy_agent)
     print("ready", flush=True)
     try:
-        stop.wait()
+        signal.sigwait(STOP_SIGNALS)
     finally:
         compute.close()
         session.close()

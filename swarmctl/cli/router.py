@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import threading
 from pathlib import Path
 
 import click
@@ -34,21 +33,21 @@ def router(listen: str, credentials: Path | None) -> None:
         config = to_zenoh(router_config(listen, auth=auth))
     except ValueError as exc:
         raise UserError(f"--listen: {exc}") from None
+    # Taken by sigwait, not by handlers (a handler setting an Event the main thread waits
+    # on can deadlock on the Event's lock), and blocked before zenoh starts its threads so
+    # they inherit the mask. A blocked signal is never discarded, so this also holds for a
+    # process a non-interactive shell started with SIGINT ignored.
+    stop_signals = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
     try:
         session = zenoh.open(config)
     except zenoh.ZError as exc:
         raise UserError(f"cannot start a zenoh router on {listen}: {exc}") from None
-    stop = threading.Event()
-    # Both handled explicitly: a process started in the background by a non-interactive
-    # shell inherits SIGINT ignored, and Python then installs no KeyboardInterrupt for it.
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     console = Console()
     console.print(f"zenoh router {session.zid()} listening on {listen} (Ctrl-C stops it)",
                   highlight=False)
     try:
-        while not stop.wait(0.5):
-            pass
+        signal.sigwait(stop_signals)
     finally:
         session.close()
     console.print("router stopped")
