@@ -15,7 +15,7 @@ import string
 from typing import Any
 
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -97,6 +97,10 @@ def test_no_generated_packet_silences_a_vehicle() -> None:
         @settings(max_examples=250, deadline=None, database=None,
                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
         @given(packets())
+        # Another sender's REQUEST_MESSAGE for a bogus message id: its DENIED ack reached
+        # this station too, which took it for its own (a CI run's falsifying example).
+        @example(bytes.fromhex("fd230000004dbe4b00001ba0f65a000000000000000000000000a800000000"
+                               "0000000000000000020000a86167ebab"))
         def survives(packet: bytes) -> None:
             attacker.sendto(packet, swarm.addresses[0])
             answer = gcs.command(mavlink.MAV_CMD_REQUEST_MESSAGE,

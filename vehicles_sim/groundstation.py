@@ -28,6 +28,7 @@ class GroundStation:
         self.target = (target_system, mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(bind)
+        self.sysid = sysid
         self._mav = mavlink.MAVLink(None, srcSystem=sysid,
                                     srcComponent=mavlink.MAV_COMP_ID_MISSIONPLANNER)
         self._parser = mavlink.MAVLink(None)
@@ -71,8 +72,15 @@ class GroundStation:
         """COMMAND_LONG; the COMMAND_ACK result, or None if none came."""
         p = [*params, *([0.0] * (7 - len(params)))]
         self.send(mavlink.MAVLink_command_long_message(*self.target, command, 0, *p))
-        ack = self.recv(["COMMAND_ACK"], timeout_s, lambda m: m.command == command)
+        ack = self.recv(["COMMAND_ACK"], timeout_s,
+                        lambda m: m.command == command and self._for_us(m))
         return None if ack is None else ack.result
+
+    def _for_us(self, msg: mavlink.MAVLink_message) -> bool:
+        """An answer addressed to this station (or to all): a vehicle's answers to other
+        senders reach every station it knows, as the fuzz test's DENIED ack to another
+        sender's REQUEST_MESSAGE once reached this one first."""
+        return msg.target_system in (0, self.sysid)
 
     def upload(self, items: list[MissionItem], timeout_s: float = 30.0,
                retry_s: float = 0.5) -> int | None:
@@ -83,7 +91,7 @@ class GroundStation:
         self.send(last)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], retry_s)
+            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], retry_s, self._for_us)
             if msg is None:
                 self.send(last)
                 continue
