@@ -31,8 +31,8 @@ import torch.nn.functional as F
 
 from policies.env.decision import DecisionState, execute
 from policies.pipeline import LookAhead, Move, Step, lookahead, terminal_constants, walk
-from policies.set_actor import ENTRY_FEATURES, SetConfig, StepTokens, make_scorer, step_tokens
-from policies.set_train import MODELS, train_seed
+from policies.set_actor import SetConfig, StepTokens, make_scorer, step_tokens
+from policies.set_train import MODELS, padded, train_seed
 from policies.torch_state import torch_settings
 
 RL_SIZES = (2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 16, 24, 32, 48, 64)
@@ -110,9 +110,12 @@ class _Sampler:
         if step not in self.cache:
             ahead, const = self.prepared
             tokens = step_tokens(self.state, step, ahead, const)
-            scores = self.score(tokens.tokens) if len(tokens.cut) else np.zeros(0)
-            shifted = scores - scores.max(initial=0.0)
-            self.cache[step] = (tokens, shifted - math.log(float(np.exp(shifted).sum()) or 1.0))
+            logp = np.zeros(0)
+            if len(tokens.cut):  # log-softmax, shifted by the top score so exp cannot underflow
+                shifted = self.score(tokens.tokens)
+                shifted = shifted - shifted.max()
+                logp = shifted - math.log(float(np.exp(shifted).sum()))
+            self.cache[step] = (tokens, logp)
         return self.cache[step]
 
     def pipeline(self, pick: Pick) -> tuple[float, list[tuple[Step, int]]]:
@@ -177,14 +180,10 @@ def _batches(steps: list[RLStep], size: int, rng: np.random.Generator
     groups = [by_width[i:i + size] for i in range(0, len(by_width), size)]
     for g in rng.permutation(len(groups)):
         chosen = [steps[i] for i in groups[g]]
-        width = max(len(s.tokens) for s in chosen)
-        tokens = np.zeros((len(chosen), width, ENTRY_FEATURES), np.float32)
-        target = np.zeros((len(chosen), width), np.float32)
-        valid = np.zeros((len(chosen), width), bool)
+        tokens, valid = padded([s.tokens for s in chosen])
+        target = np.zeros(valid.shape, np.float32)
         for row, s in enumerate(chosen):
-            tokens[row, :len(s.tokens)] = s.tokens
-            target[row, :len(s.tokens)] = s.target
-            valid[row, :len(s.tokens)] = True
+            target[row, :len(s.target)] = s.target
         yield torch.from_numpy(tokens), torch.from_numpy(valid), torch.from_numpy(target)
 
 

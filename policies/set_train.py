@@ -94,18 +94,25 @@ def collect(spec: TeacherSpec, decisions: int, seed: int,
     return steps
 
 
+def padded(steps: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(tokens (B, K, F) zero-padded to the widest step, valid (B, K)): a batch of steps'
+    tokens, as the scorers take them (`valid` keeps the padding out of the pooled context)."""
+    width = max(len(t) for t in steps)
+    tokens = np.zeros((len(steps), width, ENTRY_FEATURES), np.float32)
+    valid = np.zeros((len(steps), width), bool)
+    for row, t in enumerate(steps):
+        tokens[row, :len(t)] = t
+        valid[row, :len(t)] = True
+    return tokens, valid
+
+
 def _batches(steps: list[tuple[np.ndarray, int]], size: int, rng: np.random.Generator
              ) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
     """(tokens (B, K, F) zero-padded, valid (B, K), labels (B,)) in shuffled batches."""
     order = rng.permutation(len(steps))
     for start in range(0, len(order), size):
         chosen = [steps[i] for i in order[start:start + size]]
-        width = max(len(t) for t, _ in chosen)
-        tokens = np.zeros((len(chosen), width, ENTRY_FEATURES), np.float32)
-        valid = np.zeros((len(chosen), width), bool)
-        for row, (t, _) in enumerate(chosen):
-            tokens[row, :len(t)] = t
-            valid[row, :len(t)] = True
+        tokens, valid = padded([t for t, _ in chosen])
         labels = np.array([label for _, label in chosen])
         yield torch.from_numpy(tokens), torch.from_numpy(valid), torch.from_numpy(labels)
 
