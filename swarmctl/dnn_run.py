@@ -208,6 +208,7 @@ class DnnRun:
             (self.out / BUS_FILE).write_text(json.dumps(
                 {"run": self.spec.run, "connect": self.hub,
                  "router": self.opts.connect is not None,
+                 "vehicles": list(range(self.mission.swarm.vehicles)),
                  "credentials": None if self.credentials is None
                  else str(self.credentials.path.resolve())}) + "\n")
         except OSError as exc:

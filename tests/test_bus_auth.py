@@ -43,6 +43,34 @@ def _heard(sessions: dict[str, zenoh.Session]) -> dict[str, set[str]]:
     return got
 
 
+def test_late_members_link_to_every_member_with_credentials(tmp_path: Path) -> None:
+    """A peer that joins a running, authenticated swarm (`swarmctl policy push`, a restarted
+    vehicle) is linked by gossip to every member. With both sides opening at once, 1 in 6
+    joiners used to miss a vehicle for good, so 20 in a row would almost never pass."""
+    creds = BusCredentials.generate(tmp_path)
+    hub = free_tcp_endpoint()
+    members = [open_session(peer_config(hub, auth=creds))]
+    members += [open_session(peer_config(free_tcp_endpoint(), [hub], auth=creds))
+                for _ in range(4)]
+    queryables = [s.declare_queryable(f"auth-test/{i}", lambda q, i=i: q.reply(
+        f"auth-test/{i}", b"here")) for i, s in enumerate(members[1:])]
+    try:
+        for _ in range(20):
+            joiner = open_session(peer_config(free_tcp_endpoint(), [hub], auth=creds))
+            found: set[str] = set()
+            deadline = time.monotonic() + 3.0
+            while len(found) < 4 and time.monotonic() < deadline:
+                found |= {str(r.ok.key_expr) for r in joiner.get("auth-test/*", timeout=0.5)
+                          if r.ok is not None}
+            joiner.close()
+            assert found == {f"auth-test/{i}" for i in range(4)}
+    finally:
+        for q in queryables:
+            q.undeclare()
+        for s in members:
+            s.close()
+
+
 def test_only_sessions_with_the_runs_credentials_link(tmp_path: Path) -> None:
     creds = BusCredentials.generate(tmp_path)
     assert creds.path.name == CREDENTIALS_FILE and creds.path.stat().st_mode & 0o777 == 0o600

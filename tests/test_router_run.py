@@ -69,6 +69,7 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
     bus = json.loads((out / "bus.json").read_text())
     assert bus["run"].startswith("routed-")
     assert bus == {"run": bus["run"], "connect": endpoint, "router": True,
+                   "vehicles": [0, 1, 2],
                    "credentials": str(creds.path.resolve())}
     report = json.loads((out / "report.json").read_text())
     assert {v["status"] for v in report["vehicles"].values()} == {"completed"}

@@ -23,6 +23,8 @@ class Where:
     router: bool
     credentials: Path | None
     """The run's bus credentials file (None: an unauthenticated router run)."""
+    vehicles: frozenset[int] | None = None
+    """The run's vehicle ids from its bus.json (None: not known, given by --run/--connect)."""
 
 
 def _where(bus_file: Path, run: str | None, connect: str | None,
@@ -38,7 +40,8 @@ def _where(bus_file: Path, run: str | None, connect: str | None,
     saved_credentials = saved.get("credentials")
     return Where(run or saved["run"], connect or saved["connect"],
                  connect is not None or bool(saved.get("router")),
-                 credentials or (Path(saved_credentials) if saved_credentials else None))
+                 credentials or (Path(saved_credentials) if saved_credentials else None),
+                 frozenset(saved["vehicles"]) if "vehicles" in saved else None)
 
 
 def _session(where: Where) -> Any:
@@ -119,20 +122,21 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
     run = where.run
     session = _session(where)
     try:
-        status = discover(session, run)
+        expected = where.vehicles
+        status = discover(session, run, len(expected) if expected else None)
         if not status:
             raise UserError(f"no vehicle of run {run!r} answered at {where.endpoint}")
         version = version or max(a.running for a in status.values()) + 1
         pusher = Pusher(session, run)
         acks, took = pusher.push(sign(PolicyMeta(version, arch, obs, act), weights, key),
-                                 set(status), timeout)
+                                 set(expected or status), timeout)
         pusher.close()
     finally:
         session.close()
     _print(acks, f"policy version {version} to run {run}: last ack after {took * 1000:.0f} ms",
            as_json)
     refused = {v: a.reason for v, a in acks.items() if a.reason}
-    silent = sorted(set(status) - set(acks))
+    silent = sorted(set(expected or status) - set(acks))
     if refused or silent:
         parts = [f"vehicle {v} refused ({why})" for v, why in sorted(refused.items())]
         parts += [f"vehicle {v} did not ack" for v in silent]
@@ -149,7 +153,7 @@ def status(run: str | None, connect: str | None, bus_file: Path, bus_credentials
     where = _where(bus_file, run, connect, bus_credentials)
     session = _session(where)
     try:
-        acks = discover(session, where.run)
+        acks = discover(session, where.run, len(where.vehicles) if where.vehicles else None)
     finally:
         session.close()
     if not acks:
