@@ -160,8 +160,10 @@ class _Scorer(nn.Module):
     def prior(self, tokens: Tensor) -> Tensor:
         return self.prior_weight * tokens[..., PRIOR_COLUMN]
 
-    def context(self, tokens: Tensor, valid: Tensor | None) -> Tensor:
-        """(..., K, 3 hidden): each token's encoding, then the step's max and mean."""
+    def pooled(self, layer: nn.Linear, tokens: Tensor, valid: Tensor | None) -> Tensor:
+        """`layer` (3 hidden -> out) applied to each token's context: its encoding, then the
+        step's max and mean. The pooled two thirds of the product are one vector per step,
+        so they are multiplied once and broadcast, not once per token (the same sum)."""
         h = self.phi(tokens)
         if valid is None:
             top, mean = h.max(-2, keepdim=True).values, h.mean(-2, keepdim=True)
@@ -169,7 +171,10 @@ class _Scorer(nn.Module):
             m = valid[..., None]
             top = torch.where(m, h, -torch.inf).max(-2, keepdim=True).values
             mean = (h * m).sum(-2, keepdim=True) / m.sum(-2, keepdim=True).clamp(min=1)
-        return torch.cat([h, top.expand_as(h), mean.expand_as(h)], -1)
+        width = h.shape[-1]
+        w = layer.weight
+        step = F.linear(top, w[:, width:2 * width]) + F.linear(mean, w[:, 2 * width:])
+        return F.linear(h, w[:, :width], layer.bias) + step
 
 
 def _start_at_zero(layer: nn.Linear) -> None:
@@ -187,7 +192,8 @@ class TokenMLP(_Scorer):
         _start_at_zero(self.net[-1])
 
     def forward(self, tokens: Tensor, valid: Tensor | None = None) -> Tensor:
-        return self.prior(tokens) + self.net(self.context(tokens, valid)).squeeze(-1)
+        first, act, out = self.net
+        return self.prior(tokens) + out(act(self.pooled(first, tokens, valid))).squeeze(-1)
 
 
 class TokenDiffusion(_Scorer):
@@ -225,7 +231,7 @@ class TokenDiffusion(_Scorer):
         """The prior plus x_0 of the noise-free reverse chain: each token's score. x_T = 0,
         so the first step's x_t share is skipped; functional calls, since a decision scores
         a few hundred tokens and the modules' dispatch would cost more than their products."""
-        cond = self.cond(self.context(tokens, valid))
+        cond = self.pooled(self.cond, tokens, valid)
         x_weight = self.x_in.weight[:, 0]
         coef = (self.betas / torch.sqrt(1.0 - self.alpha_bars)).tolist()
         root = torch.sqrt(self.alphas).tolist()
@@ -246,7 +252,7 @@ class TokenDiffusion(_Scorer):
         noise = torch.randn_like(x_0)
         abar = self.alpha_bars[k]
         x_t = torch.sqrt(abar) * x_0 + torch.sqrt(1.0 - abar) * noise
-        h = self.cond(self.context(tokens, valid)) + self.x_in(x_t[..., None]) + self.t_emb(k)
+        h = self.pooled(self.cond, tokens, valid) + self.x_in(x_t[..., None]) + self.t_emb(k)
         return ((noise - self._eps(h)) ** 2)[valid].mean()
 
 
