@@ -24,12 +24,18 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from swarmctl.flight_state import Reached, TrackPoint, VehicleState
 from swarmctl.link import LinkError, SwarmLink, listen_gcs
 from swarmctl.mission import Mission
+from swarmctl.outcome import HELD
+from swarmctl.preflight import Battery, Expected, problems
 from swarmctl.route import Route
 from swarmctl.tlog import TlogWriter
 from swarmctl.vehicle_missions import UploadPlan
 
 Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", "lost",
-                 "timeout", "interrupted"]
+                 "timeout", "interrupted", "preflight"]
+"""`preflight`: held on the ground because the preflight found something wrong (with this
+vehicle, or with another: the swarm flies together or not at all)."""
+
+PREFLIGHT_PARAMS = ("BATT_CAP_WH", "FS_BATT_PCT")
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,10 @@ class ControllerConfig:
     telemetry_rate_hz: float = 20.0
     """Position and landed-state rate asked of every vehicle (wall clock)."""
     tlog: Path | None = None
+    preflight: Expected | None = None
+    """What every vehicle must satisfy before any arms (None: no preflight)."""
+    force: bool = False
+    """Fly even when the preflight found something wrong (recorded in the report)."""
 
 
 @dataclass
@@ -96,6 +106,10 @@ class FlightRecord:
     interrupted: bool = False
     dnn: dict[str, Any] | None = None
     """The DNN stage's summary (`swarmctl.dnn_stage`), when a run had one."""
+    preflight: dict[int, list[str]] | None = None
+    """What the preflight found wrong, by sysid (None: no preflight ran)."""
+    forced: bool = False
+    """Flown despite a failed preflight (`--force`)."""
 
     @property
     def leader(self) -> int:
@@ -121,6 +135,8 @@ class Controller:
             for p in plans})
         self._plans = {p.sysid: p for p in plans}
         self._tasks: set[asyncio.Task[None]] = set()
+        self._strangers: set[int] = set()
+        """Autopilots heard on the ground port that the mission does not fly."""
         self._t0 = time.monotonic()
 
     @property
@@ -164,16 +180,51 @@ class Controller:
         """Find every vehicle, upload and verify all missions in parallel."""
         cfg = self.config
         found = await link.discover(self._plans, cfg.connect_timeout_s)
+        self.notify(f"connected to {len(found)} of {len(self._plans)} vehicles")
+        await asyncio.gather(*(link.set_rates(s, cfg.telemetry_rate_hz) for s in found))
+        if cfg.preflight is not None and not await self._preflight(link, set(found),
+                                                                   cfg.preflight):
+            return
         for sysid in self._plans:
             if sysid not in found:
                 self._resolve(sysid, "no_answer", f"no autopilot heartbeat in "
                               f"{cfg.connect_timeout_s:g} s on udp {cfg.host}:"
                               f"{cfg.vehicle_ports[sysid]}")
-        self.notify(f"connected to {len(found)} of {len(self._plans)} vehicles")
-        await asyncio.gather(*(link.set_rates(s, cfg.telemetry_rate_hz) for s in self.flying))
         t0 = time.perf_counter()
         await asyncio.gather(*(self._upload(link, s) for s in self.flying))
         self.record.upload_wall_s = time.perf_counter() - t0
+
+    async def _preflight(self, link: SwarmLink, found: set[int], expected: Expected) -> bool:
+        """Check every vehicle before any uploads or arms; True when the swarm may fly
+        (nothing wrong, or `force`), else every vehicle is held with its reasons."""
+        await self._hear_state(found)
+        read = await asyncio.gather(*(link.read_floats(s, PREFLIGHT_PARAMS) for s in found))
+        batteries = {s: None if v is None else Battery(v["BATT_CAP_WH"], v["FS_BATT_PCT"])
+                     for s, v in zip(found, read, strict=True)}
+        wrong = problems(expected, self.record.states, found, batteries, self._strangers)
+        self.record.preflight = wrong
+        for sysid, why in sorted(wrong.items()):
+            self.notify(f"preflight: vehicle {sysid}: " + "; ".join(why))
+        if not wrong:
+            self.notify(f"preflight passed for {len(found)} vehicles")
+            return True
+        if self.config.force:
+            self.record.forced = True
+            self.notify("preflight failed; flying anyway (--force)")
+            return True
+        for sysid in self._plans:
+            self._resolve(sysid, "preflight", "; ".join(wrong.get(sysid, ())) or HELD)
+        return False
+
+    async def _hear_state(self, sysids: set[int]) -> None:
+        """Wait (bounded) until the ground port has heard each vehicle's position, battery
+        and GPS, which the vehicles stream at 1 Hz or faster."""
+        deadline = time.monotonic() + self.config.connect_timeout_s
+        states = self.record.states
+        while time.monotonic() < deadline and not all(
+                states[s].position is not None and states[s].battery_pct is not None
+                and states[s].gps_fix is not None for s in sysids):
+            await asyncio.sleep(0.02)
 
     async def _upload(self, link: SwarmLink, sysid: int) -> None:
         plan = self._plans[sysid]
@@ -289,7 +340,11 @@ class Controller:
 
     def _on_message(self, msg: mavlink.MAVLink_message, wall: float) -> None:
         state = self.record.states.get(msg.get_srcSystem())
-        if state is None or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
+        if msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
+            return
+        if state is None:
+            if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
+                self._strangers.add(msg.get_srcSystem())
             return
         for event in state.feed(msg, wall):
             self.record.reached.append(event)

@@ -17,8 +17,10 @@ from typing import Any
 
 from swarmctl.controller import Controller, ControllerConfig, FlightRecord, Notify, TargetHook
 from swarmctl.errors import UserError
+from swarmctl.flight_energy import flight_energy
 from swarmctl.mission import Mission
 from swarmctl.mission_builder import build_missions, hold_time_s
+from swarmctl.preflight import Expected
 from swarmctl.report import build_report
 from swarmctl.route import Route
 from swarmctl.vehicle_missions import upload_plans
@@ -39,6 +41,8 @@ class RunOptions:
     """Battery of the embedded vehicles (None: the vehicle default)."""
     tlog: Path | None = None
     host: str = "127.0.0.1"
+    force: bool = False
+    """Fly even when the preflight fails (`--force`)."""
 
 
 def planned_sim_s(route: Route) -> float:
@@ -80,9 +84,11 @@ async def execute(mission: Mission, route: Route, opts: RunOptions,
     plans = upload_plans(build_missions(route, mission), route, mission)
     ports, gcs = _ports(mission, opts)
     sim_s = planned_sim_s(route)
+    homes = {sysid: ((sysid - 1) * PARKING_SPACING_M, 0.0) for sysid in ports}
     config = ControllerConfig(
         ports, gcs, opts.host, tlog=opts.tlog,
-        flight_timeout_s=30.0 + 3.0 * (sim_s + 600.0) / opts.speedup)
+        flight_timeout_s=30.0 + 3.0 * (sim_s + 600.0) / opts.speedup,
+        preflight=Expected(homes, flight_energy(route, mission).energy_wh), force=opts.force)
     controller = Controller(mission, route, plans, config, hooks, notify)
     if controller_ready is not None:
         controller_ready(controller)

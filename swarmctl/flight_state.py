@@ -71,6 +71,8 @@ class VehicleState:
     custom_mode: int = -1
     armed: bool = False
     battery_pct: float | None = None
+    gps_fix: int | None = None
+    """GPS_RAW_INT.fix_type, last heard."""
     energy_j: float | None = None
     current_seq: int = 0
     mission_complete: bool = False
@@ -145,6 +147,8 @@ class VehicleState:
             self._heartbeat(msg, wall)
         elif kind == "GLOBAL_POSITION_INT":
             self._position(msg)
+        elif kind == "GPS_RAW_INT":
+            self.gps_fix = int(msg.fix_type)
         elif kind == "SYS_STATUS" and msg.battery_remaining >= 0:
             self.battery_pct = float(msg.battery_remaining)
         elif kind == "BATTERY_STATUS" and msg.energy_consumed >= 0:

@@ -162,6 +162,20 @@ class SwarmLink:
         except ActionError as exc:
             raise LinkError(sysid, f"return to launch refused ({_result_name(exc)})") from None
 
+    async def read_floats(self, sysid: int, names: tuple[str, ...]) -> dict[str, float] | None:
+        """Float parameters of `sysid` by name, or None when one could not be read."""
+        from mavsdk.asyncio.plugins.param import ParamAsync
+        from mavsdk.plugins.param import ParamError
+
+        param = ParamAsync(self._system(sysid))
+        try:
+            return {name: await _retry(sysid, lambda n=name: param.get_param_float(n),
+                                       ParamError) for name in names}
+        except ParamError as exc:
+            log.warning("vehicle %d: parameters %s not read (%s)", sysid, names,
+                        _result_name(exc))
+            return None
+
     async def set_rates(self, sysid: int, rate_hz: float) -> None:
         """GLOBAL_POSITION_INT at `rate_hz` (wall clock): it dates the track and the landing.
 

@@ -5,7 +5,9 @@ Times are simulated seconds from the moment the mission was started (`reached_s`
 are ground-track lengths in the mission's east/north frame, comparable with the planner's
 `planned_distance_m` (a horizontal tour); climbs and descents are not in them. Energy and
 battery are what each vehicle reports (BATTERY_STATUS, SYS_STATUS). The DNN stage's summary,
-when the run had one, is the `dnn` object (docs/dnn-stage.md).
+when the run had one, is the `dnn` object (docs/dnn-stage.md). `outcome` is the run's
+result and the exit code `swarmctl run` ends with (`swarmctl.outcome`); `preflight` what the
+checks before arming found.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 
 from swarmctl.controller import FlightRecord
 from swarmctl.mission_builder import hold_time_s
+from swarmctl.outcome import outcome
 
 SCHEMA = 1
 
@@ -79,4 +82,8 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
     }
     if record.dnn is not None:
         doc["dnn"] = record.dnn
+    doc["preflight"] = None if record.preflight is None else {
+        "passed": not record.preflight, "forced": record.forced,
+        "problems": {str(s): why for s, why in sorted(record.preflight.items())}}
+    doc["outcome"] = outcome(doc["vehicles"], doc["targets"], record.interrupted).to_dict()
     return doc

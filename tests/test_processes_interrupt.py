@@ -79,7 +79,7 @@ def test_ctrl_c_or_sigterm_lands_everyone_writes_the_report_and_reaps_every_vehi
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 0, stderr[-2000:]
+    assert proc.returncode == 130, stderr[-2000:]
     assert "interrupted: returning 3 vehicles to launch" in stdout
     report = json.loads((out / "report.json").read_text())
     assert report["interrupted"] is True

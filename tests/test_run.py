@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from tests.conftest import free_udp_port, free_udp_port_block
+
 SWARMCTL = [sys.executable, "-m", "swarmctl"]
 MISSION = """\
 name: cli-small
@@ -81,14 +83,69 @@ def test_ctrl_c_sends_everyone_home_and_still_writes_the_report(mission_file: Pa
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=90)
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 130, stderr
     report = json.loads((out / "report.json").read_text())
     assert report["interrupted"] is True
+    assert report["outcome"]["result"] == "interrupted" and report["outcome"]["exit_code"] == 130
     for row in report["vehicles"].values():
         assert row["status"] == "interrupted"
         assert row["reason"].endswith("landed")
         assert row["flight_time_s"] is not None
     assert "interrupted: returning 2 vehicles to launch" in stdout
+
+
+def armed_heartbeats(tlog: Path) -> int:
+    log, armed = mavutil.mavlink_connection(str(tlog)), 0
+    while (msg := log.recv_match(type="HEARTBEAT")) is not None:
+        armed += bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+    return armed
+
+
+@pytest.mark.slow
+def test_a_battery_short_of_the_flight_is_refused_and_forced_it_fails(mission_file: Path,
+                                                                      tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    refused = _run("run", str(mission_file), "--speedup", "200", "--out", str(out),
+                   "--battery-wh", "1", "--no-dnn")
+    assert refused.returncode == 3, refused.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["outcome"]["result"] == "preflight_refused"
+    assert report["preflight"]["passed"] is False and report["preflight"]["forced"] is False
+    for sysid, why in report["preflight"]["problems"].items():
+        assert why[0].startswith("battery 100 %: the flight needs about"), (sysid, why)
+        assert report["vehicles"][sysid]["status"] == "preflight"
+    assert armed_heartbeats(out / "flight.tlog") == 0
+    assert "preflight refused (exit code 3)" in refused.stdout
+    forced = _run("run", str(mission_file), "--speedup", "200", "--out", str(out),
+                  "--battery-wh", "1", "--no-dnn", "--force")
+    assert forced.returncode == 1, forced.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["preflight"]["forced"] is True
+    assert report["outcome"]["result"] == "mission_failed"
+    assert {v["status"] for v in report["vehicles"].values()} == {"failsafe"}
+    assert "mission failed (exit code 1)" in forced.stdout
+
+
+@pytest.mark.slow
+def test_attached_to_too_few_vehicles_nothing_flies(mission_file: Path, tmp_path: Path) -> None:
+    offboard, gcs = free_udp_port_block(2), free_udp_port()
+    sim = subprocess.Popen([*SWARMCTL, "sim", "--vehicles", "1", "--speedup", "50",
+                            "--offboard-port", str(offboard), "--gcs-port", str(gcs),
+                            "--listen-port", str(free_udp_port_block(1))],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    out = tmp_path / "out"
+    try:
+        done = _run("run", str(mission_file), "--attach", "--speedup", "50", "--out", str(out),
+                    "--vehicles-base-port", str(offboard), "--gcs-port", str(gcs), "--no-dnn")
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=10)
+    assert done.returncode == 3, done.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["outcome"]["reasons"] == ["vehicle 2: preflight (no autopilot heartbeat)"]
+    assert report["vehicles"]["1"]["status"] == "preflight"
+    assert report["preflight"]["problems"] == {"2": ["no autopilot heartbeat"]}
+    assert armed_heartbeats(out / "flight.tlog") == 0
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path) -> None:

@@ -157,11 +157,19 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="HMAC key file that pushed policies must be signed with.")
 @click.option("--dnn/--no-dnn", default=True, show_default=True,
               help="Run the DNN tasks over the zenoh bus at every target.")
+@click.option("--force", is_flag=True,
+              help="Fly even when the preflight fails (recorded in report.json).")
 def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
             gcs_port: int | None, route_file: Path | None, battery_wh: float | None,
             processes: bool, connect: str | None, bus_credentials: Path | None,
-            policy: str | None, policy_key: Path | None, dnn: bool) -> None:
-    """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report."""
+            policy: str | None, policy_key: Path | None, dnn: bool, force: bool) -> None:
+    """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report.
+
+    Before any vehicle arms, every one must answer and be at its home spot, on the ground,
+    disarmed, with a 3D GPS fix, no failsafe and the charge the flight needs above its
+    failsafe level. Exit code: 0 when every vehicle completed and every target was reached,
+    1 when the mission failed, 2 for bad input, 3 when the preflight refused, 130 when
+    interrupted (Ctrl-C, SIGTERM)."""
     from swarmctl.flight_energy import flight_energy
     from swarmctl.flight_run import RunOptions, write_outputs
     from swarmctl.mission import load_mission
@@ -191,7 +199,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             raise UserError("--processes starts the vehicles, --attach flies running ones: "
                             "pick one")
         opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
-                          battery_wh=battery_wh, tlog=out / "flight.tlog")
+                          battery_wh=battery_wh, tlog=out / "flight.tlog", force=force)
         with contextlib.ExitStack() as stack:
             stage = None
             if dnn and mission.bus.tasks_per_target:
@@ -211,6 +219,8 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         _print_summary(console, mission.name, report, out)
     finally:
         lock.close()
+    if report["outcome"]["exit_code"]:
+        raise click.exceptions.Exit(report["outcome"]["exit_code"])
 
 
 def _print_summary(console: Console, name: str, report: dict[str, Any], out: Path) -> None:
@@ -222,7 +232,7 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
     simulated = "-" if duration is None else f"{duration:.1f}"
     console.print(
         f"{name}: {done}/{len(report['vehicles'])} vehicles completed, "
-        f"{reached}/{len(report['targets'])} targets reached; flown "
+        f"{reached}/{len(report['targets'])} targets reached; the leader flew "
         f"{report['flown_distance_m'] / 1000:.3f} km of "
         f"{report['planned_distance_m'] / 1000:.3f} km planned; {simulated} s simulated in "
         f"{report['wall_s']:.1f} s" + (" (interrupted)" if report["interrupted"] else ""),
@@ -237,6 +247,11 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
             f"{d['lost']} lost; wall latency mean "
             f"{'-' if wall is None else f'{wall * 1000:.0f} ms'}, modelled AoI mean "
             f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False, markup=False)
+    result = report["outcome"]
+    colour = "green" if result["result"] == "success" else "red"
+    console.print(f"[bold {colour}]{result['result'].replace('_', ' ')}[/] (exit code "
+                  f"{result['exit_code']})" + "".join(
+                      f"\n  {escape(line)}" for line in result["reasons"]), highlight=False)
     console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan "
                   "(plan.json, route.png, mission.plan, mission.waypoints)", highlight=False,
                   markup=False)
