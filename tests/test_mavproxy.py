@@ -67,3 +67,25 @@ def test_mavproxy_loads_lists_and_flies_auto(tmp_path):
         assert got[10] == pytest.approx(want[10], abs=1e-3)
         assert kept[0] == want[3] and kept[1:3] == pytest.approx(want[8:10], abs=1e-7)
     assert mode == CopterMode.AUTO
+
+
+def mavproxy_fence_lines(fence_radius: float, seconds: float) -> list[str]:
+    """MAVProxy's own words about the fence of a vehicle with FENCE_RADIUS set."""
+    config = SwarmConfig(vehicles=1, listen_base_port=0, offboard_base_port=None,
+                         gcs_port=None, params={"FENCE_RADIUS": fence_radius})
+    with Swarm(config) as swarm:
+        proc = subprocess.Popen(
+            [str(MAVPROXY), f"--master=udpout:127.0.0.1:{swarm.addresses[0][1]}",
+             "--target-system=1", "--target-component=1", "--no-state", "--non-interactive"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        time.sleep(seconds)
+        proc.terminate()
+        out, _ = proc.communicate(timeout=10)
+    return [line for line in out.splitlines() if line.startswith("fence ")]
+
+
+def test_mavproxy_sees_a_fence_only_when_one_is_on():
+    """SYS_STATUS used to flag a geofence present and enabled with FENCE_RADIUS 0 (off), and
+    MAVProxy printed "fence enabled" for a vehicle with no fence."""
+    assert mavproxy_fence_lines(0.0, 5.0) == []
+    assert mavproxy_fence_lines(100.0, 5.0) == ["fence present", "fence enabled"]

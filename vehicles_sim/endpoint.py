@@ -21,7 +21,7 @@ from typing import cast
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicles_sim import telemetry
+from vehicles_sim import setpoints, telemetry
 from vehicles_sim.clock import SimClock
 from vehicles_sim.commands import CommandArgs, as_index, flight_command
 from vehicles_sim.faults import Faults, FaultSpec
@@ -179,6 +179,10 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             mode = parse_mode(msg.custom_mode)
             if mode is not None:
                 self.model.set_mode(mode)
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self._setpoint(setpoints.from_global_int(msg, self.model.frame))
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._setpoint(setpoints.from_local_ned(msg, self.model.position))
         elif kind == "MISSION_SET_CURRENT":
             self.model.set_current(msg.seq)
         elif kind == "PARAM_REQUEST_LIST":
@@ -196,6 +200,11 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
                 self._send_param(msg.param_id)
         else:
             self.missions.handle(msg, wall)
+
+    def _setpoint(self, setpoint: setpoints.Setpoint | None) -> None:
+        """No ack exists for setpoints; ArduCopter drops the ones it cannot use silently."""
+        if setpoint is not None:
+            self.model.guided_setpoint(setpoint.position, setpoint.velocity)
 
     def _command(self, msg: mavlink.MAVLink_message, args: CommandArgs) -> None:
         """Every COMMAND_* gets a COMMAND_ACK; an unknown one gets MAV_RESULT_UNSUPPORTED."""

@@ -20,16 +20,22 @@ SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
     | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_GEOFENCE
+    | mavlink.MAV_SYS_STATUS_AHRS
     | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY | mavlink.MAV_SYS_STATUS_PREARM_CHECK
 )
-"""Present, enabled and healthy; GEOFENCE must be set or MAVProxy reports a fence breach."""
+"""Present, enabled and healthy."""
+FENCE = mavlink.MAV_SYS_STATUS_GEOFENCE
+"""Present and enabled only while a fence is on (FENCE_RADIUS > 0), as ArduCopter reports
+it; healthy unless breached, so MAVProxy says "fence enabled" only when it is."""
 
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
 )
+"""What the vehicle does: GUIDED position and velocity setpoints in both forms
+(`vehicles_sim.setpoints`)."""
 
 GUIDED_MODES = frozenset({CopterMode.AUTO, CopterMode.GUIDED, CopterMode.RTL, CopterMode.LAND})
 
@@ -81,8 +87,12 @@ def vfr_hud(v: VehicleModel) -> mavlink.MAVLink_message:
 
 def sys_status(v: VehicleModel) -> mavlink.MAVLink_message:
     volts = v.battery.voltage
+    fence_on = v.params["FENCE_RADIUS"] > 0
+    breached = fence_on and v.home_distance_m > v.params["FENCE_RADIUS"]
+    present = SENSORS | (FENCE if fence_on else 0)
+    healthy = SENSORS | (0 if breached else FENCE)
     return mavlink.MAVLink_sys_status_message(
-        SENSORS, SENSORS, SENSORS, 100, round(volts * 1000), round(_current_a(v) * 100),
+        present, present, healthy, 100, round(volts * 1000), round(_current_a(v) * 100),
         round(v.battery.remaining_pct), 0, 0, 0, 0, 0, 0)
 
 
@@ -93,8 +103,32 @@ def battery_status(v: VehicleModel) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_battery_status_message(
         0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, cells,
         round(_current_a(v) * 100), round(used_mah), round(v.battery.used_j / 100),
-        round(v.battery.remaining_pct), 0, mavlink.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0],
+        round(v.battery.remaining_pct), _time_remaining_s(v), charge_state(v), [0, 0, 0, 0],
         0, 0)
+
+
+def charge_state(v: VehicleModel) -> int:
+    """LOW at the failsafe level FS_BATT_PCT (the vehicle is going home), CRITICAL at half
+    of it, EMERGENCY when empty; OK above. FS_BATT_PCT = 0 (failsafe off) keeps LOW and
+    CRITICAL off, as ArduPilot's levels are off at 0."""
+    pct, low = v.battery.remaining_pct, v.params["FS_BATT_PCT"]
+    if pct <= 0.0:
+        return mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+    if low > 0 and pct <= low / 2:
+        return mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
+    if low > 0 and pct <= low:
+        return mavlink.MAV_BATTERY_CHARGE_STATE_LOW
+    return mavlink.MAV_BATTERY_CHARGE_STATE_OK
+
+
+def _time_remaining_s(v: VehicleModel) -> int:
+    """Seconds to empty at the power drawn now (simulated seconds); 0 = not known (on the
+    ground, disarmed), as MAVLink defines it."""
+    if v.landed or not v.armed:
+        return 0
+    power = flight_power(math.hypot(v.velocity[0], v.velocity[1]), v.rotor)
+    left_j = max(v.battery.capacity_j - v.battery.used_j, 0.0)
+    return max(1, round(left_j / power)) if power > 0 else 0
 
 
 def extended_sys_state(v: VehicleModel) -> mavlink.MAVLink_message:

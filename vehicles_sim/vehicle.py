@@ -75,7 +75,23 @@ class _Reached:
     seq: int
 
 
-_Action = _Goto | _Hold | _Descend | _Reached
+@dataclass
+class _Velocity:
+    """GUIDED velocity control: fly at (east, north, up) m/s, within the speed limits, for
+    `seconds`, then hold (ArduCopter's GUID_TIMEOUT when no new setpoint comes)."""
+
+    east: float
+    north: float
+    up: float
+    seconds: float
+
+
+_Action = _Goto | _Hold | _Descend | _Reached | _Velocity
+
+GUIDED_TIMEOUT_S = 3.0
+"""ArduCopter's GUID_TIMEOUT default: a velocity setpoint lasts this long (vehicle time)."""
+MAX_SETPOINT_RANGE_M = 100_000.0
+MAX_SETPOINT_ALT_M = 10_000.0
 
 
 @dataclass
@@ -205,6 +221,24 @@ class VehicleModel:
         self._set_plan([_Goto(east, north, alt_rel)])
         return True
 
+    def guided_setpoint(self, position: tuple[float, float, float] | None,
+                        velocity: tuple[float, float, float] | None) -> bool:
+        """SET_POSITION_TARGET_* in GUIDED (`vehicles_sim.setpoints`): fly to `position`
+        (ENU above home) and hold, or at `velocity` for `GUIDED_TIMEOUT_S`."""
+        if self.mode != CopterMode.GUIDED or self.landed or not self.armed:
+            return False
+        if position is not None:
+            east, north, up = position
+            if (math.hypot(east, north) > MAX_SETPOINT_RANGE_M
+                    or not 0.0 <= up <= MAX_SETPOINT_ALT_M):
+                return False
+            self._set_plan([_Goto(east, north, up)])
+        elif velocity is not None:
+            self._set_plan([_Velocity(*velocity, GUIDED_TIMEOUT_S)])
+        else:
+            return False
+        return True
+
     def set_speed(self, speed: float) -> bool:
         if not 0.0 < speed <= 30.0:
             return False
@@ -261,6 +295,8 @@ class VehicleModel:
             if action.seconds <= 1e-9:
                 self._pop()
             return used
+        if isinstance(action, _Velocity):
+            return self._fly_velocity(action, dt)
         if isinstance(action, _Descend):
             target: Vec3 = (self.position[0], self.position[1], 0.0)
             radius = 0.0
@@ -282,6 +318,25 @@ class VehicleModel:
                 self.events.append(Event("text", "Landed, disarmed"))
             self._pop()
         return step.elapsed
+
+    def _fly_velocity(self, action: _Velocity, dt: float) -> float:
+        used = min(dt, action.seconds)
+        lim = self.limits
+        horizontal = math.hypot(action.east, action.north)
+        scale = min(1.0, lim.speed / horizontal) if horizontal > 0 else 0.0
+        ve, vn = action.east * scale, action.north * scale
+        vu = min(max(action.up, -lim.descent), lim.climb)
+        x, y, z = self.position
+        up = max(z + vu * used, 0.0)  # velocity control does not land: it stops at the ground
+        new = (x + ve * used, y + vn * used, up)
+        self.distance_m += math.dist(self.position, new)
+        self.battery.drain(flight_power(math.hypot(ve, vn), self.rotor), used)
+        self.position, self.velocity = new, (ve, vn, (up - z) / used if used > 0 else 0.0)
+        action.seconds -= used
+        if action.seconds <= 1e-9:
+            self.velocity = (0.0, 0.0, 0.0)
+            self._pop()
+        return used
 
     def _check_failsafes(self) -> None:
         if self.landed or not self.armed:
