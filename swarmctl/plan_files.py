@@ -32,6 +32,8 @@ _TO_FILE_FRAME = {MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_A
 _FROM_FILE_FRAME = {v: k for k, v in _TO_FILE_FRAME.items()}
 QGC_FIRMWARE_ARDUPILOT = 3
 QGC_VEHICLE_MULTIROTOR = 2
+QGC_ALTITUDE_RELATIVE = 1
+"""`globalPlanAltitudeMode`: altitudes relative to launch, as every item's frame says."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,7 @@ def to_qgc_plan(items: tuple[MissionItem, ...] | list[MissionItem], home: Home,
             "version": 2,
             "firmwareType": QGC_FIRMWARE_ARDUPILOT,
             "vehicleType": QGC_VEHICLE_MULTIROTOR,
+            "globalPlanAltitudeMode": QGC_ALTITUDE_RELATIVE,
             "cruiseSpeed": cruise_speed_mps,
             "hoverSpeed": cruise_speed_mps,
             "plannedHomePosition": [home.lat, home.lon, home.alt_m],

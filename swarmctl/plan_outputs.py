@@ -5,15 +5,18 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from swarmctl.flight_energy import FlightEnergy
 from swarmctl.mission import Mission
 from swarmctl.mission_builder import build_missions
+from swarmctl.mission_items import MissionItem
 from swarmctl.plan_files import Home, write_qgc_plan, write_wpl
 from swarmctl.route import Route
 from swarmctl.route_plot import write_route_png
+from swarmctl.vehicle_missions import UploadPlan, upload_plan
 
 FILES = ("plan.json", "route.png", "mission.plan", "mission.waypoints")
 
@@ -53,6 +56,13 @@ def plan_json(route: Route, greedy: Route, planner_s: float,
     }
 
 
+def file_items(plan: UploadPlan) -> list[MissionItem]:
+    """The leader's items exactly as `swarmctl run` uploads them (DO_CHANGE_SPEED included,
+    so the file flies at the mission's speed), less the home slot: the files carry home on
+    their own (WPL line 0, the `.plan`'s planned home)."""
+    return [replace(it, seq=it.seq - 1) for it in plan.items[1:]]
+
+
 def write_plan_outputs(out: Path, mission: Mission, route: Route, greedy: Route,
                        planner_s: float, energy: FlightEnergy | None = None
                        ) -> tuple[Path, ...]:
@@ -65,11 +75,11 @@ def write_plan_outputs(out: Path, mission: Mission, route: Route, greedy: Route,
         document = plan_json(route, greedy, planner_s, energy)
         staged[0].write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
         write_route_png(staged[1], route, greedy)
-        leader = build_missions(route, mission)[0]
+        items = file_items(upload_plan(build_missions(route, mission)[0], route, mission))
         o = mission.origin
         home = Home(o.lat, o.lon, o.alt_m)
-        write_qgc_plan(staged[2], leader.items, home, mission.speed_mps)
-        write_wpl(staged[3], leader.items, home)
+        write_qgc_plan(staged[2], items, home, mission.speed_mps)
+        write_wpl(staged[3], items, home)
         paths = tuple(out / f for f in FILES)
         for src, dst in zip(staged, paths, strict=True):
             os.replace(src, dst)

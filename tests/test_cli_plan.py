@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from swarmctl.cli import main
+from swarmctl.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.name for p in (ROOT / "missions").glob("*.yaml"))
@@ -35,7 +36,14 @@ def test_plan_writes_the_four_files(tmp_path: Path, name: str) -> None:
     assert sorted(greedy["sequence"]) == sorted(doc["sequence"])
     assert doc["cost"] <= greedy["cost"] + 1e-6
     assert (tmp_path / "route.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert len((tmp_path / "mission.waypoints").read_text().splitlines()) == n + 4
+    # Header, home, takeoff, the speed item `run` uploads, n waypoints, return to launch.
+    lines = (tmp_path / "mission.waypoints").read_text().splitlines()
+    assert len(lines) == n + 5
+    speed = load_mission(ROOT / "missions" / name).speed_mps
+    assert lines[3].split("\t")[3:6] == ["178", "1", f"{speed:g}"]
+    qgc = json.loads((tmp_path / "mission.plan").read_text())["mission"]
+    assert qgc["globalPlanAltitudeMode"] == 1
+    assert [it["params"][1] for it in qgc["items"] if it["command"] == 178] == [speed]
 
 
 def test_plan_subprocess_and_bad_file(tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import time
@@ -89,3 +90,35 @@ def test_mavproxy_sees_a_fence_only_when_one_is_on():
     MAVProxy printed "fence enabled" for a vehicle with no fence."""
     assert mavproxy_fence_lines(0.0, 5.0) == []
     assert mavproxy_fence_lines(100.0, 5.0) == ["fence present", "fence enabled"]
+
+
+def test_a_swarmctl_plan_file_flown_from_mavproxy_cruises_at_the_missions_speed(tmp_path):
+    """`swarmctl plan` used to write the files without the DO_CHANGE_SPEED item `run`
+    uploads: flown from MAVProxy, the vehicle kept its 10 m/s default instead of 20."""
+    from swarmctl.cli import main
+    from swarmctl.mission import load_mission
+
+    mission_file = Path(__file__).resolve().parents[1] / "missions" / "demo.yaml"
+    assert main(["plan", str(mission_file), "--out", str(tmp_path)]) == 0
+    speed = load_mission(mission_file).speed_mps
+    config = SwarmConfig(vehicles=1, speedup=20.0, listen_base_port=0,
+                         offboard_base_port=None, gcs_port=None)
+    with Swarm(config) as swarm:
+        model = swarm.vehicles[0].model
+        assert model.params["WP_SPEED"] < speed
+        proc = subprocess.Popen(
+            [str(MAVPROXY), f"--master=udpout:127.0.0.1:{swarm.addresses[0][1]}",
+             "--target-system=1", "--target-component=1", "--no-state", "--non-interactive",
+             "--cmd=wp load mission.waypoints; repeat add 2 mode auto; "
+             "repeat add 2 arm throttle"],
+            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        fastest = 0.0
+        try:
+            deadline = time.monotonic() + 45.0
+            while time.monotonic() < deadline and fastest < speed - 0.01:
+                fastest = max(fastest, math.hypot(*model.velocity[:2]))
+                time.sleep(0.05)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+    assert fastest == pytest.approx(speed)
