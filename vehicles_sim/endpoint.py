@@ -28,6 +28,7 @@ from vehicles_sim.faults import Faults, FaultSpec
 from vehicles_sim.mission import DEFAULT_CAPACITY
 from vehicles_sim.mission_transfer import REQUEST_TIMEOUT_S, MissionServer
 from vehicles_sim.modes import parse_mode
+from vehicles_sim.signing import SignedParser, SigningState, now_stamp
 from vehicles_sim.vehicle import Event, VehicleModel
 
 Address = tuple[str, int]
@@ -60,6 +61,7 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         rates_hz: dict[int, float] | None = None,
         capacity: int = DEFAULT_CAPACITY,
         request_timeout_s: float = REQUEST_TIMEOUT_S,
+        signing_key: bytes | None = None,
     ):
         self.sysid = sysid
         self.model = model
@@ -73,6 +75,9 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         self._faults = Faults(faults, sysid) if faults else None
         self._mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
         self._parsers: OrderedDict[Address, mavlink.MAVLink] = OrderedDict()
+        self.signing: SigningState | None = None
+        if signing_key is not None:
+            self._sign_with(signing_key, now_stamp())
         self._transport: asyncio.DatagramTransport | None = None
         self._next_heartbeat = 0.0
         self._last_gcs: float | None = None
@@ -100,6 +105,9 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         """Pack once, send to every destination and live peer (through the fault model)."""
         if self._transport is None:
             return
+        if self.signing is not None:  # never behind the clock, never behind what we heard
+            self._mav.signing.timestamp = max(self._mav.signing.timestamp, now_stamp(),
+                                              self.signing.timestamp)
         data = msg.pack(self._mav)
         targets = dict.fromkeys(self.destinations)
         targets.update(dict.fromkeys(self.peers))
@@ -132,8 +140,11 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         """`addr`'s own parser (a new one for a new sender)."""
         parser = self._parsers.pop(addr, None)
         if parser is None:
-            parser = mavlink.MAVLink(None)
-            parser.robust_parsing = True
+            if self.signing is not None:
+                parser = SignedParser(self.signing)
+            else:
+                parser = mavlink.MAVLink(None)
+                parser.robust_parsing = True
             if len(self._parsers) >= MAX_PARSERS:
                 self._parsers.popitem(last=False)
         self._parsers[addr] = parser
@@ -183,6 +194,8 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             self._setpoint(setpoints.from_global_int(msg, self.model.frame))
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._setpoint(setpoints.from_local_ned(msg, self.model.position))
+        elif kind == "SETUP_SIGNING":
+            self._setup_signing(msg)
         elif kind == "MISSION_SET_CURRENT":
             self.model.set_current(msg.seq)
         elif kind == "PARAM_REQUEST_LIST":
@@ -200,6 +213,31 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
                 self._send_param(msg.param_id)
         else:
             self.missions.handle(msg, wall)
+
+    def _sign_with(self, key: bytes, stamp: int) -> None:
+        dropped = self.signing.reject_count if self.signing is not None else 0
+        self.signing = SigningState(key)
+        self.signing.reject_count = dropped
+        self.signing.timestamp = max(self.signing.timestamp, stamp)
+        self._mav.signing.secret_key = key
+        self._mav.signing.sign_outgoing = True
+        self._mav.signing.timestamp = self.signing.timestamp
+        self._parsers.clear()  # every sender's next frame is checked against the new key
+
+    def _setup_signing(self, msg: mavlink.MAVLink_message) -> None:
+        """SETUP_SIGNING from a signed link (a vehicle without a key takes none: any local
+        process could set it); an all-zero key turns signing off, as on ArduPilot."""
+        if self.signing is None:
+            log.warning("vehicle %d: SETUP_SIGNING over an unsigned link ignored", self.sysid)
+            return
+        key = bytes(msg.secret_key)
+        if not any(key):
+            self.signing = None
+            self._mav.signing.secret_key = None
+            self._mav.signing.sign_outgoing = False
+            self._parsers.clear()
+            return
+        self._sign_with(key, msg.initial_timestamp)
 
     def _setpoint(self, setpoint: setpoints.Setpoint | None) -> None:
         """No ack exists for setpoints; ArduCopter drops the ones it cannot use silently."""

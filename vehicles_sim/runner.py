@@ -9,10 +9,12 @@ from __future__ import annotations
 import asyncio
 import signal
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicles_sim.params import SPECS_BY_NAME
+from vehicles_sim.signing import load_signing_key
 from vehicles_sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig
 
 
@@ -53,7 +55,8 @@ def parse_params(pairs: Iterable[str]) -> dict[str, float]:
 
 def swarm_config(*, vehicles: int, speedup: float, home: str | None, spacing: float,
                  offboard_port: int, gcs_port: int, listen_port: int, position_rate_hz: float,
-                 params: Iterable[str], first_index: int = 0) -> SwarmConfig:
+                 params: Iterable[str], first_index: int = 0,
+                 signing_key: Path | None = None) -> SwarmConfig:
     """The runners' options (0 = off for the two send ports) as a SwarmConfig; ValueError
     names the option that is wrong."""
     return SwarmConfig(
@@ -61,7 +64,8 @@ def swarm_config(*, vehicles: int, speedup: float, home: str | None, spacing: fl
         home=parse_home(home) if home else DEFAULT_HOME, spacing_m=spacing,
         offboard_base_port=offboard_port or None, gcs_port=gcs_port or None,
         listen_base_port=listen_port, params=parse_params(params),
-        rates_hz=position_rate(position_rate_hz))
+        rates_hz=position_rate(position_rate_hz),
+        signing_key=load_signing_key(signing_key) if signing_key else None)
 
 
 def position_rate(rate_hz: float) -> dict[int, float]:

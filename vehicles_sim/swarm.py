@@ -58,6 +58,8 @@ class SwarmConfig:
     capacity: int = DEFAULT_CAPACITY
     request_timeout_s: float = REQUEST_TIMEOUT_S
     tick_s: float = 0.025
+    signing_key: bytes | None = None
+    """MAVLink 2 signing secret (32 bytes): every vehicle signs and takes only signed frames."""
 
 
 @dataclass(frozen=True)
@@ -188,7 +190,8 @@ class Swarm:
                 destinations.append((cfg.host, cfg.gcs_port))
             model = VehicleModel(home.offset(cfg.spacing_m * i, 0.0), Params(cfg.params))
             vehicle = MavlinkVehicle(i + 1, model, self.clock, destinations, cfg.faults,
-                                     cfg.rates_hz, cfg.capacity, cfg.request_timeout_s)
+                                     cfg.rates_hz, cfg.capacity, cfg.request_timeout_s,
+                                     cfg.signing_key)
             port = cfg.listen_base_port + i if cfg.listen_base_port else 0
             transport, _ = await loop.create_datagram_endpoint(
                 lambda vehicle=vehicle: vehicle, local_addr=(cfg.host, port))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import click
 from rich.console import Console
@@ -28,8 +29,12 @@ from swarmctl.errors import UserError
               help="GLOBAL_POSITION_INT rate, Hz (SET_MESSAGE_INTERVAL can change it).")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
               help="Vehicle parameter, repeatable (e.g. FS_GCS_TIMEOUT=5).")
+@click.option("--signing-key", type=click.Path(path_type=Path), default=None,
+              help="MAVLink 2 signing: a file with the 32-byte secret as 64 hex digits "
+              "(chmod 600). The vehicles sign all they send and drop unsigned frames.")
 def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboard_port: int,
-        gcs_port: int, listen_port: int, position_rate: float, params: tuple[str, ...]) -> None:
+        gcs_port: int, listen_port: int, position_rate: float, params: tuple[str, ...],
+        signing_key: Path | None) -> None:
     """Run N simulated vehicles in this process until Ctrl-C or SIGTERM."""
     from vehicles_sim import runner
     from vehicles_sim.swarm import Swarm
@@ -38,7 +43,7 @@ def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboar
         config = runner.swarm_config(
             vehicles=vehicles, speedup=speedup, home=home, spacing=spacing,
             offboard_port=offboard_port, gcs_port=gcs_port, listen_port=listen_port,
-            position_rate_hz=position_rate, params=params)
+            position_rate_hz=position_rate, params=params, signing_key=signing_key)
         swarm = Swarm(config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -61,11 +66,14 @@ def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboar
         raise UserError(f"cannot open a vehicle's UDP port (--listen-port {listen_port}): "
                         f"{exc.strerror or exc}") from None
     summary = Table(title="flown")
-    for column in ("sysid", "mode", "distance m", "energy kJ", "battery %", "failsafe"):
+    signed = signing_key is not None
+    for column in ("sysid", "mode", "distance m", "energy kJ", "battery %", "failsafe",
+                   *(("dropped unsigned",) if signed else ())):
         summary.add_column(column)
-    for r in swarm.reports():
+    for r, vehicle in zip(swarm.reports(), swarm.vehicles, strict=True):
+        dropped = (str(vehicle.signing.dropped if vehicle.signing else 0),) if signed else ()
         summary.add_row(str(r.sysid), r.mode, f"{r.distance_m:.0f}", f"{r.energy_j / 1e3:.1f}",
-                        f"{r.battery_pct:.1f}", r.failsafe or "-")
+                        f"{r.battery_pct:.1f}", r.failsafe or "-", *dropped)
     console.print(summary)
 
 
