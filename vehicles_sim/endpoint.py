@@ -194,6 +194,9 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             self._setpoint(setpoints.from_global_int(msg, self.model.frame))
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._setpoint(setpoints.from_local_ned(msg, self.model.position))
+        elif kind == "TIMESYNC":
+            if msg.tc1 == 0:  # a request; a reply to someone else's request is not ours
+                self.send(telemetry.timesync_reply(self.model, msg.ts1))
         elif kind == "SETUP_SIGNING":
             self._setup_signing(msg)
         elif kind == "MISSION_SET_CURRENT":

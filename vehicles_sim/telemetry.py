@@ -7,6 +7,7 @@ messages are simulated time, so at speed-up 100 consecutive 10 Hz positions are 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -61,6 +62,23 @@ def global_position_int(v: VehicleModel) -> mavlink.MAVLink_message:
         time_boot_ms(v.sim_time), round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
         round(v.position[2] * 1000), round(vn * 100), round(ve * 100), round(-vu * 100),
         _heading_cdeg(v))
+
+
+def local_position_ned(v: VehicleModel) -> mavlink.MAVLink_message:
+    """NED metres and m/s from home (ArduPilot's EKF origin is home here)."""
+    (east, north, up), (ve, vn, vu) = v.position, v.velocity
+    return mavlink.MAVLink_local_position_ned_message(
+        time_boot_ms(v.sim_time), north, east, -up, vn, ve, -vu)
+
+
+def system_time(v: VehicleModel) -> mavlink.MAVLink_message:
+    """Unix time from the host's clock (a GPS would give it), and the vehicle's boot time."""
+    return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), time_boot_ms(v.sim_time))
+
+
+def timesync_reply(v: VehicleModel, ts1: int) -> mavlink.MAVLink_message:
+    """The answer to a TIMESYNC request (tc1 = 0): our boot time in ns, their ts1 back."""
+    return mavlink.MAVLink_timesync_message(int(v.sim_time * 1e9), ts1)
 
 
 def gps_raw_int(v: VehicleModel) -> mavlink.MAVLink_message:
@@ -180,6 +198,8 @@ STREAMS: dict[int, tuple[Builder, float]] = {
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: (gps_raw_int, 1.0),
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: (mission_current, 1.0),
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: (home_position, 0.5),
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (local_position_ned, 2.0),
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: (system_time, 0.5),
 }
 """Streamed messages with their default rates, Hz (SET_MESSAGE_INTERVAL changes them)."""
 
