@@ -319,7 +319,8 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         if event.kind == "mode":
             return telemetry.heartbeat(self.model)
         text = str(event.value)
-        severity = (mavlink.MAV_SEVERITY_WARNING if text.startswith("Failsafe")
+        severity = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith("PreArm")
+                    else mavlink.MAV_SEVERITY_WARNING if text.startswith("Failsafe")
                     else mavlink.MAV_SEVERITY_INFO)
         return mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
 

@@ -32,6 +32,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FS_GCS_TIMEOUT", 0.0, 0.0, 600.0,
               "RTL after this many wall-clock seconds without a GCS heartbeat, 0 = off"),
     ParamSpec("FENCE_RADIUS", 0.0, 0.0, 100000.0, "RTL beyond this distance from home, m, 0 = off"),
+    ParamSpec("ARMING_CHECK", 1.0, 0.0, 1048575.0,
+              "pre-arm checks (battery above its failsafe, inside the fence): 0 = none, "
+              "any other value = all (ArduCopter's bitmask, collapsed to all or none)"),
 )
 
 SPECS_BY_NAME = {spec.name: spec for spec in PARAM_SPECS}

@@ -157,13 +157,31 @@ class VehicleModel:
         return MissionState.ACTIVE if self.mode == CopterMode.AUTO else MissionState.PAUSED
 
     def arm(self) -> bool:
-        """Arm on the ground; arming in AUTO starts the mission, as ArduPilot's auto-takeoff."""
+        """Arm on the ground once the pre-arm checks pass (a failing one is said in a
+        "PreArm: ..." text, as ArduCopter says it); arming in AUTO starts the mission, as
+        ArduPilot's auto-takeoff."""
         if not self.landed:
             return self.armed
+        why = self.prearm_failure()
+        if why is not None:
+            self.events.append(Event("text", f"PreArm: {why}"))
+            return False
         self.armed = True
         if self.mode == CopterMode.AUTO:
             self._resume_mission()
         return True
+
+    def prearm_failure(self) -> str | None:
+        """Why the vehicle may not arm (None: it may), unless ARMING_CHECK is 0."""
+        if self.params["ARMING_CHECK"] == 0:
+            return None
+        low, pct = self.params["FS_BATT_PCT"], self.battery.remaining_pct
+        if low > 0 and pct <= low:
+            return f"Battery {pct:.0f}% at or below failsafe {low:g}%"
+        fence = self.params["FENCE_RADIUS"]
+        if fence > 0 and self.home_distance_m > fence:
+            return f"Vehicle outside fence ({self.home_distance_m:.0f} m > {fence:g} m)"
+        return None
 
     def disarm(self, force: bool = False) -> bool:
         if not self.landed and not force:
