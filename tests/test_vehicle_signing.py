@@ -27,7 +27,7 @@ def mavlink2(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setenv("MAVLINK20", "1")
     mavutil.set_dialect("ardupilotmega")
     yield
-    monkeypatch.delenv("MAVLINK20")
+    monkeypatch.undo()  # the environment as it was, then the dialect that goes with it
     mavutil.set_dialect("ardupilotmega")
 
 
