@@ -103,7 +103,10 @@ async def test_small_mission_flies_as_planned(tmp_path) -> None:
         expected.append(t)
         t += hold_time_s(stop.hover_s)
     reached = [tgt["reached_s"] for tgt in report["targets"]]
-    assert reached == pytest.approx(expected, abs=3.0)
+    # The vehicles report on ticks of 25 ms wall, 2.5 simulated s at speed-up 100, and the
+    # ground dates a report when it arrives: two ticks of slack (3 s failed once in a fresh
+    # clone, at 3.06 s, on a busy 2-core host).
+    assert reached == pytest.approx(expected, abs=2 * SwarmConfig.tick_s * 100.0)
     assert report["flown_over_planned"] == pytest.approx(1.0, abs=0.01)
 
     rotor = RotorcraftParams()
