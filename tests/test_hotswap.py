@@ -20,7 +20,7 @@ from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.policy_msg import PolicyMeta, sign
 from vehicles_sim.bus.session import open_session
 from vehicles_sim.compute.actor_weights import checkpoint_weights
-from vehicles_sim.compute.policy_push import Pusher
+from vehicles_sim.compute.policy_push import Pusher, discover
 
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")
 KEY = b"hot-swap test key 0123456789"
@@ -54,8 +54,10 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         good = sign(PolicyMeta(2, arch, obs, act), weights, KEY)
         tampered = good[:-100] + bytes([good[-100] ^ 1]) + good[-99:]
         session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub], auth=dnn.credentials))
+        # As `swarmctl policy push` does: wait until every vehicle answers the new peer, then
+        # push (and resend: a put can still go out before a subscription has reached it).
+        assert set(discover(session, dnn.spec.run, 4, timeout_s=10.0)) == set(range(4))
         pusher = Pusher(session, dnn.spec.run)
-        # A fresh peer's first put can go out before its routes to every vehicle exist: resend.
         refused, _ = pusher.push(tampered, set(range(4)), timeout_s=5, resend_s=0.5)
         assert {v: (a.running, a.reason) for v, a in refused.items()} == {
             v: (1, "bad-signature") for v in range(4)}
