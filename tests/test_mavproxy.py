@@ -15,6 +15,13 @@ from vehicles_sim.swarm import Swarm, SwarmConfig
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 
+
+def mavproxy(port: int, *commands: str) -> list[str]:
+    """MAVProxy connecting out to the vehicle listening on `port`, with no console."""
+    return [str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}", "--target-system=1",
+            "--target-component=1", "--no-state", "--non-interactive",
+            *(("--cmd=" + "; ".join(commands),) if commands else ())]
+
 WPL = """QGC WPL 110
 0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.000000\t1
 1\t0\t3\t22\t0\t0\t0\t0\t0.000000\t0.000000\t20.000000\t1
@@ -41,10 +48,8 @@ def test_mavproxy_loads_lists_and_flies_auto(tmp_path):
         # MAVProxy never exits by itself: wait (bounded) for the saved list and AUTO, then stop
         # it, so a slow start on a loaded machine is not mistaken for a failure.
         proc = subprocess.Popen(
-            [str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}",
-             "--target-system=1", "--target-component=1", "--no-state", "--non-interactive",
-             "--cmd=wp load in.txt; repeat add 1 wp list; repeat add 2 wp save out.txt; "
-             "repeat add 2 mode auto"],
+            mavproxy(port, "wp load in.txt", "repeat add 1 wp list",
+                     "repeat add 2 wp save out.txt", "repeat add 2 mode auto"),
             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         model = swarm.vehicles[0].model
         out = tmp_path / "out.txt"
@@ -76,9 +81,8 @@ def mavproxy_fence_lines(fence_radius: float, seconds: float) -> list[str]:
                          gcs_port=None, params={"FENCE_RADIUS": fence_radius})
     with Swarm(config) as swarm:
         proc = subprocess.Popen(
-            [str(MAVPROXY), f"--master=udpout:127.0.0.1:{swarm.addresses[0][1]}",
-             "--target-system=1", "--target-component=1", "--no-state", "--non-interactive"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            mavproxy(swarm.addresses[0][1]), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True)
         time.sleep(seconds)
         proc.terminate()
         out, _ = proc.communicate(timeout=10)
@@ -107,10 +111,8 @@ def test_a_swarmctl_plan_file_flown_from_mavproxy_cruises_at_the_missions_speed(
         model = swarm.vehicles[0].model
         assert model.params["WP_SPEED"] < speed
         proc = subprocess.Popen(
-            [str(MAVPROXY), f"--master=udpout:127.0.0.1:{swarm.addresses[0][1]}",
-             "--target-system=1", "--target-component=1", "--no-state", "--non-interactive",
-             "--cmd=wp load mission.waypoints; repeat add 2 mode auto; "
-             "repeat add 2 arm throttle"],
+            mavproxy(swarm.addresses[0][1], "wp load mission.waypoints", "repeat add 2 mode auto",
+                     "repeat add 2 arm throttle"),
             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         fastest = 0.0
         try:

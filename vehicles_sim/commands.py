@@ -14,12 +14,10 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicles_sim.modes import CopterMode, parse_mode
-from vehicles_sim.vehicle import VehicleModel
+from vehicles_sim.vehicle import MAX_ALT_M, VehicleModel
 
 FORCE_MAGIC = 21196
 """param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces a disarm in the air."""
-MAX_ALT_M = 10_000.0
-"""Highest altitude above home a command may ask for (ArduPilot's fences are far below)."""
 
 
 def as_index(x: float, limit: int = 1 << 24) -> int | None:

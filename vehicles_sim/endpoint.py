@@ -77,7 +77,7 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         self._parsers: OrderedDict[Address, mavlink.MAVLink] = OrderedDict()
         self.signing: SigningState | None = None
         if signing_key is not None:
-            self._sign_with(signing_key, now_stamp())
+            self._sign_with(signing_key)
         self._transport: asyncio.DatagramTransport | None = None
         self._next_heartbeat = 0.0
         self._last_gcs: float | None = None
@@ -217,15 +217,17 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         else:
             self.missions.handle(msg, wall)
 
-    def _sign_with(self, key: bytes, stamp: int) -> None:
+    def _sign_with(self, key: bytes | None, stamp: int = 0) -> None:
+        """Sign with `key` from now on (None: stop signing), keeping the drop count."""
         dropped = self.signing.reject_count if self.signing is not None else 0
-        self.signing = SigningState(key)
-        self.signing.reject_count = dropped
-        self.signing.timestamp = max(self.signing.timestamp, stamp)
+        self.signing = None if key is None else SigningState(key)
         self._mav.signing.secret_key = key
-        self._mav.signing.sign_outgoing = True
-        self._mav.signing.timestamp = self.signing.timestamp
-        self._parsers.clear()  # every sender's next frame is checked against the new key
+        self._mav.signing.sign_outgoing = key is not None
+        if self.signing is not None:
+            self.signing.reject_count = dropped
+            self.signing.timestamp = max(self.signing.timestamp, stamp)
+            self._mav.signing.timestamp = self.signing.timestamp
+        self._parsers.clear()  # every sender's next frame is checked under the new rule
 
     def _setup_signing(self, msg: mavlink.MAVLink_message) -> None:
         """SETUP_SIGNING from a signed link (a vehicle without a key takes none: any local
@@ -234,13 +236,7 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             log.warning("vehicle %d: SETUP_SIGNING over an unsigned link ignored", self.sysid)
             return
         key = bytes(msg.secret_key)
-        if not any(key):
-            self.signing = None
-            self._mav.signing.secret_key = None
-            self._mav.signing.sign_outgoing = False
-            self._parsers.clear()
-            return
-        self._sign_with(key, msg.initial_timestamp)
+        self._sign_with(key if any(key) else None, msg.initial_timestamp)
 
     def _setpoint(self, setpoint: setpoints.Setpoint | None) -> None:
         """No ack exists for setpoints; ArduCopter drops the ones it cannot use silently."""

@@ -105,10 +105,8 @@ def vfr_hud(v: VehicleModel) -> mavlink.MAVLink_message:
 
 def sys_status(v: VehicleModel) -> mavlink.MAVLink_message:
     volts = v.battery.voltage
-    fence_on = v.params["FENCE_RADIUS"] > 0
-    breached = fence_on and v.home_distance_m > v.params["FENCE_RADIUS"]
-    present = SENSORS | (FENCE if fence_on else 0)
-    healthy = SENSORS | (0 if breached else FENCE)
+    present = SENSORS | (FENCE if v.params["FENCE_RADIUS"] > 0 else 0)
+    healthy = SENSORS | (0 if v.outside_fence else FENCE)
     return mavlink.MAVLink_sys_status_message(
         present, present, healthy, 100, round(volts * 1000), round(_current_a(v) * 100),
         round(v.battery.remaining_pct), 0, 0, 0, 0, 0, 0)
@@ -134,7 +132,7 @@ def charge_state(v: VehicleModel) -> int:
         return mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
     if low > 0 and pct <= low / 2:
         return mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
-    if low > 0 and pct <= low:
+    if v.battery_low:
         return mavlink.MAV_BATTERY_CHARGE_STATE_LOW
     return mavlink.MAV_BATTERY_CHARGE_STATE_OK
 

@@ -91,7 +91,9 @@ _Action = _Goto | _Hold | _Descend | _Reached | _Velocity
 GUIDED_TIMEOUT_S = 3.0
 """ArduCopter's GUID_TIMEOUT default: a velocity setpoint lasts this long (vehicle time)."""
 MAX_SETPOINT_RANGE_M = 100_000.0
-MAX_SETPOINT_ALT_M = 10_000.0
+MAX_ALT_M = 10_000.0
+"""Highest altitude above home a command or setpoint may ask for (ArduPilot's fences are far
+below)."""
 
 
 @dataclass
@@ -136,6 +138,20 @@ class VehicleModel:
         return math.hypot(self.position[0], self.position[1])
 
     @property
+    def battery_low(self) -> bool:
+        """At or below the failsafe level FS_BATT_PCT (0 = failsafe off): the battery
+        failsafe, the pre-arm check and BATTERY_STATUS's LOW all read this."""
+        low = self.params["FS_BATT_PCT"]
+        return low > 0 and self.battery.remaining_pct <= low
+
+    @property
+    def outside_fence(self) -> bool:
+        """Beyond FENCE_RADIUS from home (0 = no fence): the fence failsafe, the pre-arm
+        check and SYS_STATUS's fence health all read this."""
+        fence = self.params["FENCE_RADIUS"]
+        return fence > 0 and self.home_distance_m > fence
+
+    @property
     def landed_state(self) -> LandedState:
         if self.landed:
             return LandedState.ON_GROUND
@@ -175,12 +191,12 @@ class VehicleModel:
         """Why the vehicle may not arm (None: it may), unless ARMING_CHECK is 0."""
         if self.params["ARMING_CHECK"] == 0:
             return None
-        low, pct = self.params["FS_BATT_PCT"], self.battery.remaining_pct
-        if low > 0 and pct <= low:
-            return f"Battery {pct:.0f}% at or below failsafe {low:g}%"
-        fence = self.params["FENCE_RADIUS"]
-        if fence > 0 and self.home_distance_m > fence:
-            return f"Vehicle outside fence ({self.home_distance_m:.0f} m > {fence:g} m)"
+        if self.battery_low:
+            return (f"Battery {self.battery.remaining_pct:.0f}% at or below failsafe "
+                    f"{self.params['FS_BATT_PCT']:g}%")
+        if self.outside_fence:
+            return (f"Vehicle outside fence ({self.home_distance_m:.0f} m > "
+                    f"{self.params['FENCE_RADIUS']:g} m)")
         return None
 
     def disarm(self, force: bool = False) -> bool:
@@ -248,7 +264,7 @@ class VehicleModel:
         if position is not None:
             east, north, up = position
             if (math.hypot(east, north) > MAX_SETPOINT_RANGE_M
-                    or not 0.0 <= up <= MAX_SETPOINT_ALT_M):
+                    or not 0.0 <= up <= MAX_ALT_M):
                 return False
             self._set_plan([_Goto(east, north, up)])
         elif velocity is not None:
@@ -359,11 +375,9 @@ class VehicleModel:
     def _check_failsafes(self) -> None:
         if self.landed or not self.armed:
             return
-        low = self.params["FS_BATT_PCT"]
-        if low > 0 and self.battery.remaining_pct <= low:
+        if self.battery_low:
             self.trigger_failsafe("battery")
-        fence = self.params["FENCE_RADIUS"]
-        if fence > 0 and self.home_distance_m > fence:
+        if self.outside_fence:
             self.trigger_failsafe("fence")
 
     def _rtl_plan(self) -> list[_Action]:
