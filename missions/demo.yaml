@@ -1,7 +1,7 @@
 # A small, fast mission: 6 targets within 2 km of home, a swarm of 4 (leader + 3 followers).
 # Schema: docs/mission-files.md. Coordinates east/north in metres from `origin`.
 name: demo
-origin: {lat: 47.397742, lon: 8.545594}
+origin: {lat: 47.397742, lon: 8.545594, alt_m: 488}  # PX4 SITL home, as `swarmctl sim`
 altitude_m: 60
 speed_mps: 20
 swarm: {vehicles: 4, formation: v, spacing_m: 25}

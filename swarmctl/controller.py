@@ -35,7 +35,7 @@ Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", 
 """`preflight`: held on the ground because the preflight found something wrong (with this
 vehicle, or with another: the swarm flies together or not at all)."""
 
-PREFLIGHT_PARAMS = ("BATT_CAP_WH", "FS_BATT_PCT")
+PREFLIGHT_PARAMS = ("BATT_CAPACITY", "BATT_LOW_MAH")
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,8 @@ class ControllerConfig:
     """What every vehicle must satisfy before any arms (None: no preflight)."""
     force: bool = False
     """Fly even when the preflight found something wrong (recorded in the report)."""
+    signing_key: bytes | None = None
+    """MAVLink 2 signing secret: hear only frames correctly signed with it, sign every one sent."""
 
 
 @dataclass
@@ -110,6 +112,10 @@ class FlightRecord:
     """What the preflight found wrong, by sysid (None: no preflight ran)."""
     forced: bool = False
     """Flown despite a failed preflight (`--force`)."""
+    signed: bool = False
+    """The controller signed what it sent and heard only signed frames (`--signing-key`)."""
+    signing_dropped: int = 0
+    """Frames the controller dropped: unsigned, signed with another key, or replayed."""
 
     @property
     def leader(self) -> int:
@@ -137,6 +143,8 @@ class Controller:
         self._tasks: set[asyncio.Task[None]] = set()
         self._strangers: set[int] = set()
         """Autopilots heard on the ground port that the mission does not fly."""
+        self._signers: set[int] = set()
+        """The mission's vehicles heard sending signed frames."""
         self._t0 = time.monotonic()
 
     @property
@@ -151,8 +159,9 @@ class Controller:
         tlog = TlogWriter(cfg.tlog) if cfg.tlog else None
         monitor = link = None
         try:
-            monitor = await listen_gcs(cfg.gcs_port, self._on_message, tlog, cfg.host)
-            link = await SwarmLink.open(cfg.vehicle_ports.values(), cfg.host)
+            monitor = await listen_gcs(cfg.gcs_port, self._on_message, tlog, cfg.host,
+                                       cfg.signing_key)
+            link = await SwarmLink.open(cfg.vehicle_ports.values(), cfg.host, cfg.signing_key)
             await self._prepare(link)
             if self.flying and not stop.is_set():
                 await self._start(link)
@@ -162,6 +171,9 @@ class Controller:
         finally:
             if self._tasks:
                 await asyncio.gather(*self._tasks, return_exceptions=True)
+            self.record.signed = cfg.signing_key is not None
+            self.record.signing_dropped = ((monitor.dropped if monitor else 0)
+                                           + (link.dropped() if link else 0))
             if link is not None:
                 link.close()
             if monitor is not None:
@@ -181,15 +193,18 @@ class Controller:
         cfg = self.config
         found = await link.discover(self._plans, cfg.connect_timeout_s)
         self.notify(f"connected to {len(found)} of {len(self._plans)} vehicles")
+        if self._signing_without_key(set(found)):
+            return
         await asyncio.gather(*(link.set_rates(s, cfg.telemetry_rate_hz) for s in found))
         if cfg.preflight is not None and not await self._preflight(link, set(found),
                                                                    cfg.preflight):
             return
         for sysid in self._plans:
             if sysid not in found:
+                note = self._dropped_note(link, sysid)
                 self._resolve(sysid, "no_answer", f"no autopilot heartbeat in "
                               f"{cfg.connect_timeout_s:g} s on udp {cfg.host}:"
-                              f"{cfg.vehicle_ports[sysid]}")
+                              f"{cfg.vehicle_ports[sysid]}" + (f"; {note}" if note else ""))
         t0 = time.perf_counter()
         await asyncio.gather(*(self._upload(link, s) for s in self.flying))
         self.record.upload_wall_s = time.perf_counter() - t0
@@ -199,9 +214,12 @@ class Controller:
         (nothing wrong, or `force`), else every vehicle is held with its reasons."""
         await self._hear_state(found)
         read = await asyncio.gather(*(link.read_floats(s, PREFLIGHT_PARAMS) for s in found))
-        batteries = {s: None if v is None else Battery(v["BATT_CAP_WH"], v["FS_BATT_PCT"])
+        batteries = {s: None if v is None else Battery.from_params(v)
                      for s, v in zip(found, read, strict=True)}
         wrong = problems(expected, self.record.states, found, batteries, self._strangers)
+        for sysid in self._plans:
+            if sysid not in found and (note := self._dropped_note(link, sysid)):
+                wrong.setdefault(sysid, []).append(note)
         self.record.preflight = wrong
         for sysid, why in sorted(wrong.items()):
             self.notify(f"preflight: vehicle {sysid}: " + "; ".join(why))
@@ -212,9 +230,32 @@ class Controller:
             self.record.forced = True
             self.notify("preflight failed; flying anyway (--force)")
             return True
+        self._hold(wrong)
+        return False
+
+    def _hold(self, wrong: dict[int, list[str]]) -> None:
+        """Keep every vehicle on the ground, each with its own reasons or `HELD`."""
         for sysid in self._plans:
             self._resolve(sysid, "preflight", "; ".join(wrong.get(sysid, ())) or HELD)
-        return False
+
+    def _signing_without_key(self, found: set[int]) -> bool:
+        """A vehicle that signs drops every unsigned command: with no key, hold the swarm now
+        (exit 3) rather than after each command has timed out. `force` cannot help."""
+        if self.config.signing_key is not None or not self._signers & found:
+            return False
+        why = "signs its MAVLink 2 frames, and this run has no signing key (--signing-key)"
+        wrong = self.record.preflight = {s: [why] for s in sorted(self._signers & found)}
+        for sysid in wrong:
+            self.notify(f"preflight: vehicle {sysid}: {why}")
+        self._hold(wrong)
+        return True
+
+    def _dropped_note(self, link: SwarmLink, sysid: int) -> str | None:
+        """Why a vehicle may seem silent to a signing run: its frames failed the check."""
+        port = self.config.vehicle_ports[sysid]
+        dropped = link.dropped(port)
+        return (f"{dropped} frames on udp {self.config.host}:{port} dropped: unsigned, signed "
+                "with another key, or replayed") if dropped else None
 
     async def _hear_state(self, sysids: set[int]) -> None:
         """Wait (bounded) until the ground port has heard each vehicle's position, battery
@@ -346,6 +387,8 @@ class Controller:
             if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
                 self._strangers.add(msg.get_srcSystem())
             return
+        if msg.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
+            self._signers.add(state.sysid)
         for event in state.feed(msg, wall):
             self.record.reached.append(event)
             if event.sysid == self.record.leader:

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 from policies.system_model import propulsion_power
 from swarmctl.mission import Mission
 from swarmctl.route import Route
-from vehicles_sim.params import SPECS_BY_NAME
+from vehicles_sim.params import MAH_TO_WH, SPECS_BY_NAME, battery_pct
 
-DEFAULT_BATTERY_WH = SPECS_BY_NAME["BATT_CAP_WH"].default
-RESERVE_PCT = SPECS_BY_NAME["FS_BATT_PCT"].default
-CLIMB_MPS = SPECS_BY_NAME["WP_SPEED_UP"].default
-DESCENT_MPS = SPECS_BY_NAME["WP_SPEED_DN"].default
+DEFAULT_BATTERY_WH = SPECS_BY_NAME["BATT_CAPACITY"].default * MAH_TO_WH
+RESERVE_PCT = battery_pct(SPECS_BY_NAME["BATT_LOW_MAH"].default,
+                          SPECS_BY_NAME["BATT_CAPACITY"].default)
+CLIMB_MPS = SPECS_BY_NAME["WPNAV_SPEED_UP"].default * SPECS_BY_NAME["WPNAV_SPEED_UP"].to_si
+DESCENT_MPS = SPECS_BY_NAME["WPNAV_SPEED_DN"].default * SPECS_BY_NAME["WPNAV_SPEED_DN"].to_si
 
 
 @dataclass(frozen=True)

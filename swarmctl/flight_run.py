@@ -25,6 +25,7 @@ from swarmctl.report import build_report
 from swarmctl.route import Route
 from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim import ports
+from vehicles_sim.params import battery_params
 from vehicles_sim.swarm import GCS_PORT, OFFBOARD_BASE_PORT
 
 PARKING_SPACING_M = 5.0
@@ -43,6 +44,8 @@ class RunOptions:
     host: str = "127.0.0.1"
     force: bool = False
     """Fly even when the preflight fails (`--force`)."""
+    signing_key: bytes | None = None
+    """MAVLink 2 signing secret for the controller and the embedded vehicles."""
 
 
 def planned_sim_s(route: Route) -> float:
@@ -88,20 +91,22 @@ async def execute(mission: Mission, route: Route, opts: RunOptions,
     config = ControllerConfig(
         ports, gcs, opts.host, tlog=opts.tlog,
         flight_timeout_s=30.0 + 3.0 * (sim_s + 600.0) / opts.speedup,
-        preflight=Expected(homes, flight_energy(route, mission).energy_wh), force=opts.force)
+        preflight=Expected(homes, flight_energy(route, mission).energy_wh), force=opts.force,
+        signing_key=opts.signing_key)
     controller = Controller(mission, route, plans, config, hooks, notify)
     if controller_ready is not None:
         controller_ready(controller)
     swarm = None
     if not opts.attach:
         o = mission.origin
-        params = {"BATT_CAP_WH": opts.battery_wh} if opts.battery_wh else {}
+        params = battery_params(opts.battery_wh) if opts.battery_wh else {}
         try:
             swarm = Swarm(SwarmConfig(
                 vehicles=mission.swarm.vehicles, speedup=opts.speedup,
                 home=(o.lat, o.lon, o.alt_m), spacing_m=PARKING_SPACING_M,
                 offboard_base_port=ports[1],
-                gcs_port=gcs, listen_base_port=0, params=params, host=opts.host))
+                gcs_port=gcs, listen_base_port=0, params=params, host=opts.host,
+                signing_key=opts.signing_key))
         except ValueError as exc:
             raise UserError(f"embedded vehicles: {exc}") from None
         try:

@@ -9,6 +9,10 @@ Listening goes through `GcsMonitor`, a pymavlink parser on the ground-station po
 where every vehicle also sends. MAVSDK gives no raw packets and no per-message receive
 times, and the tlog needs both; reading progress, position and battery from that same
 stream makes the report agree with the tlog by construction.
+
+With a MAVLink 2 signing key both sides check what they hear and the commands go out signed:
+the monitor verifies with `vehicles_sim.signing`, and MAVSDK, which cannot sign, talks to
+each vehicle through a `signing_relay.SigningRelay`.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from typing import TYPE_CHECKING, Any, TypeVar, cast
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.mission_items import MissionItem
+from swarmctl.signing_relay import SigningRelay, Verifier
 from swarmctl.tlog import TlogWriter
 from swarmctl.vehicle_missions import mission_difference
 
@@ -70,24 +75,42 @@ class SwarmLink:
 
     def __init__(self, mavsdk: Mavsdk):
         self._mavsdk = mavsdk
+        self._relays: dict[int, SigningRelay] = {}
+        """Vehicle port -> its signing relay (signed runs only)."""
         self.systems: dict[int, System] = {}
 
     @classmethod
-    async def open(cls, ports: Iterable[int], host: str = "127.0.0.1") -> SwarmLink:
+    async def open(cls, ports: Iterable[int], host: str = "127.0.0.1",
+                   signing_key: bytes | None = None) -> SwarmLink:
+        """Listen on every port; with `signing_key`, through a `SigningRelay` on each (MAVSDK
+        cannot sign), so MAVSDK hears only correctly signed frames and sends only signed ones."""
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkConnectionError
 
         _silence_mavsdk_log()
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        link = cls(mavsdk)
         for port in dict.fromkeys(ports):
             try:
-                await mavsdk.add_any_connection(f"udpin://{host}:{port}")
-            except MavsdkConnectionError as exc:
-                mavsdk.destroy()
+                if signing_key is None:
+                    await mavsdk.add_any_connection(f"udpin://{host}:{port}")
+                else:
+                    relay = link._relays[port] = await SigningRelay.open(signing_key, host, port)
+                    await mavsdk.add_any_connection(relay.mavsdk_url)
+            except (OSError, MavsdkConnectionError) as exc:
+                link.close()
                 raise OSError(f"cannot listen on udp {host}:{port} ({exc})") from None
-        return cls(mavsdk)
+        return link
 
     def close(self) -> None:
         self._mavsdk.destroy()
+        for relay in self._relays.values():
+            relay.close()
+
+    def dropped(self, port: int | None = None) -> int:
+        """Frames the signing relay on `port` (None: on every port) dropped as unsigned,
+        signed with another key or replayed (0 without a key: nothing is checked)."""
+        relays = self._relays.values() if port is None else [self._relays.get(port)]
+        return sum(r.dropped for r in relays if r is not None)
 
     async def discover(self, sysids: Iterable[int], timeout_s: float) -> dict[int, System]:
         """Wait until every sysid is known as an ArduPilot or PX4 autopilot, or time out.
@@ -224,24 +247,38 @@ OnMessage = Callable[[mavlink.MAVLink_message, float], None]
 
 
 class GcsMonitor(asyncio.DatagramProtocol):
-    """Parses everything arriving on the ground-station port; logs each packet to the tlog."""
+    """Parses everything arriving on the ground-station port; logs each packet to the tlog.
 
-    def __init__(self, on_message: OnMessage, tlog: TlogWriter | None = None):
+    With a signing key only frames correctly signed with it, and fresh, get through (the
+    rest are counted in `dropped`); the monitor sends nothing, so it has nothing to sign.
+    """
+
+    def __init__(self, on_message: OnMessage, tlog: TlogWriter | None = None,
+                 signing_key: bytes | None = None, where: str = "ground port"):
         self._on_message = on_message
         self._tlog = tlog
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
+        self._verifier = None if signing_key is None else Verifier(signing_key, where)
         self.transport: asyncio.DatagramTransport | None = None
+
+    @property
+    def dropped(self) -> int:
+        """Frames dropped as unsigned, signed with another key or replayed."""
+        return self._verifier.dropped if self._verifier is not None else 0
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         wall = time.monotonic()
-        try:
-            messages = self._parser.parse_buffer(data) or []
-        except mavlink.MAVError:
-            return
+        if self._verifier is not None:
+            messages = self._verifier.messages(data, addr)
+        else:
+            try:
+                messages = self._parser.parse_buffer(data) or []
+            except mavlink.MAVError:
+                return
         for msg in messages:
             if msg.get_type() == "BAD_DATA":
                 continue
@@ -255,9 +292,10 @@ class GcsMonitor(asyncio.DatagramProtocol):
 
 
 async def listen_gcs(port: int, on_message: OnMessage, tlog: TlogWriter | None = None,
-                     host: str = "127.0.0.1") -> GcsMonitor:
+                     host: str = "127.0.0.1", signing_key: bytes | None = None) -> GcsMonitor:
     """Bind the ground-station port and start parsing; OSError if it is taken."""
     loop = asyncio.get_running_loop()
     _, monitor = await loop.create_datagram_endpoint(
-        lambda: GcsMonitor(on_message, tlog), local_addr=(host, port))
+        lambda: GcsMonitor(on_message, tlog, signing_key, f"ground port udp {host}:{port}"),
+        local_addr=(host, port))
     return monitor

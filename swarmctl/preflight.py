@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from swarmctl.flight_state import GROUND_M, VehicleState
+from vehicles_sim.params import MAH_TO_WH, battery_pct
 
 HOME_TOLERANCE_M = 25.0
 """How far (horizontally) a vehicle may stand from its parking spot at the mission's home.
@@ -26,10 +27,16 @@ pre-arm check asks."""
 
 @dataclass(frozen=True)
 class Battery:
-    """A vehicle's own battery parameters, read from it (BATT_CAP_WH, FS_BATT_PCT)."""
+    """A vehicle's own battery, as its parameters say."""
 
     capacity_wh: float
     failsafe_pct: float
+
+    @classmethod
+    def from_params(cls, values: Mapping[str, float]) -> Battery:
+        """From the vehicle's BATT_CAPACITY and BATT_LOW_MAH (mAh, ArduCopter's units)."""
+        capacity = values["BATT_CAPACITY"]
+        return cls(capacity * MAH_TO_WH, battery_pct(values["BATT_LOW_MAH"], capacity))
 
 
 @dataclass(frozen=True)
@@ -91,7 +98,7 @@ def _battery(pct: float | None, energy_wh: float, battery: Battery | None) -> li
     if pct is None:
         return ["no battery level heard"]
     if battery is None:
-        return ["battery parameters (BATT_CAP_WH, FS_BATT_PCT) not read"]
+        return ["battery parameters (BATT_CAPACITY, BATT_LOW_MAH) not read"]
     need_pct = 100.0 * energy_wh / battery.capacity_wh
     if pct <= battery.failsafe_pct:
         return [f"battery {pct:g} % at or below its {battery.failsafe_pct:g} % failsafe"]

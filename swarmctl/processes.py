@@ -45,6 +45,8 @@ class FleetLayout:
     params: tuple[str, ...] = ()
     credentials: Path | None = None
     """The run's bus credentials file (`vehicles_sim.bus.auth`)."""
+    signing_key: Path | None = None
+    """The MAVLink 2 signing key file (`vehicles_sim.signing`)."""
 
     def argv(self, index: int) -> list[str]:
         from vehicles_sim.bus.config import free_tcp_endpoint
@@ -62,6 +64,8 @@ class FleetLayout:
             argv += ["--policy-key", str(self.policy_key)]
         if self.credentials is not None:
             argv += ["--bus-credentials", str(self.credentials)]
+        if self.signing_key is not None:
+            argv += ["--signing-key", str(self.signing_key)]
         if index == 0:
             argv.append("--no-policy-agent")
         for param in self.params:

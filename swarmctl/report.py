@@ -7,7 +7,8 @@ are ground-track lengths in the mission's east/north frame, comparable with the 
 battery are what each vehicle reports (BATTERY_STATUS, SYS_STATUS). The DNN stage's summary,
 when the run had one, is the `dnn` object (docs/dnn-stage.md). `outcome` is the run's
 result and the exit code `swarmctl run` ends with (`swarmctl.outcome`); `preflight` what the
-checks before arming found.
+checks before arming found; `signing` whether the controller signed its MAVLink and how many
+frames it dropped for want of a good signature.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
         "duration_s": _rel(max(ends), start) if ends else None,
         "wall_s": round(record.wall_s, 3),
         "upload_s": round(record.upload_wall_s, 6),
+        "signing": {"signed": record.signed, "dropped": record.signing_dropped},
         "vehicles": {str(p.sysid): vehicle_row(record, p.sysid) for p in record.plans},
         "targets": [
             {"id": stop.id, "task_gb": stop.task_gb,

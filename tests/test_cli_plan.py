@@ -11,6 +11,7 @@ import pytest
 
 from swarmctl.cli import main
 from swarmctl.mission import load_mission
+from vehicles_sim.swarm import DEFAULT_HOME
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.name for p in (ROOT / "missions").glob("*.yaml"))
@@ -44,6 +45,9 @@ def test_plan_writes_the_four_files(tmp_path: Path, name: str) -> None:
     qgc = json.loads((tmp_path / "mission.plan").read_text())["mission"]
     assert qgc["globalPlanAltitudeMode"] == 1
     assert [it["params"][1] for it in qgc["items"] if it["command"] == 178] == [speed]
+    # The planned home stands where `swarmctl sim` homes its vehicles, altitude included.
+    assert qgc["plannedHomePosition"] == pytest.approx(list(DEFAULT_HOME), abs=1e-7)
+    assert [float(c) for c in lines[1].split("\t")[8:11]] == pytest.approx(list(DEFAULT_HOME))
 
 
 def test_plan_subprocess_and_bad_file(tmp_path: Path) -> None:

@@ -22,14 +22,14 @@ from swarmctl.planner.routes import plan
 from swarmctl.report import build_report
 from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim.faults import FaultSpec
-from vehicles_sim.params import SPECS_BY_NAME
+from vehicles_sim.params import SPECS_BY_NAME, battery_params
 from vehicles_sim.swarm import Swarm, SwarmConfig
 
 pytestmark = pytest.mark.slow
 
 ALT_M, SPEED = 20.0, 20.0
-CLIMB = SPECS_BY_NAME["WP_SPEED_UP"].default
-DESCENT = SPECS_BY_NAME["WP_SPEED_DN"].default
+CLIMB = SPECS_BY_NAME["WPNAV_SPEED_UP"].default / 100
+DESCENT = SPECS_BY_NAME["WPNAV_SPEED_DN"].default / 100
 
 
 def small_mission(vehicles: int) -> object:
@@ -162,7 +162,7 @@ async def test_killed_and_silent_vehicles_are_reported_and_the_rest_finish() -> 
 async def test_refused_mission_and_battery_failsafe_are_reported_by_sysid() -> None:
     mission = small_mission(3)
     groups = [{"first_index": 0, "vehicles": 1},
-              {"first_index": 1, "vehicles": 1, "params": {"BATT_CAP_WH": 3.0}},
+              {"first_index": 1, "vehicles": 1, "params": battery_params(3.0)},
               {"first_index": 2, "vehicles": 1, "capacity": 4}]
     _, _, report, truth = await fly(mission, groups, speedup=200.0)
     vehicles = report["vehicles"]

@@ -75,10 +75,10 @@ def test_mavproxy_loads_lists_and_flies_auto(tmp_path):
     assert mode == CopterMode.AUTO
 
 
-def mavproxy_fence_lines(fence_radius: float, seconds: float) -> list[str]:
-    """MAVProxy's own words about the fence of a vehicle with FENCE_RADIUS set."""
+def mavproxy_fence_lines(fence_enable: float, seconds: float) -> list[str]:
+    """MAVProxy's own words about the fence of a vehicle with FENCE_ENABLE set."""
     config = SwarmConfig(vehicles=1, listen_base_port=0, offboard_base_port=None,
-                         gcs_port=None, params={"FENCE_RADIUS": fence_radius})
+                         gcs_port=None, params={"FENCE_ENABLE": fence_enable})
     with Swarm(config) as swarm:
         proc = subprocess.Popen(
             mavproxy(swarm.addresses[0][1]), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -90,10 +90,11 @@ def mavproxy_fence_lines(fence_radius: float, seconds: float) -> list[str]:
 
 
 def test_mavproxy_sees_a_fence_only_when_one_is_on():
-    """SYS_STATUS used to flag a geofence present and enabled with FENCE_RADIUS 0 (off), and
-    MAVProxy printed "fence enabled" for a vehicle with no fence."""
-    assert mavproxy_fence_lines(0.0, 5.0) == []
-    assert mavproxy_fence_lines(100.0, 5.0) == ["fence present", "fence enabled"]
+    """SYS_STATUS used to flag a geofence present and enabled with the fence off, and
+    MAVProxy printed "fence enabled" for a vehicle with no fence. As on ArduCopter the
+    default FENCE_TYPE's fences are present; enabled only with FENCE_ENABLE."""
+    assert mavproxy_fence_lines(0.0, 5.0) == ["fence present"]
+    assert mavproxy_fence_lines(1.0, 5.0) == ["fence present", "fence enabled"]
 
 
 def test_a_swarmctl_plan_file_flown_from_mavproxy_cruises_at_the_missions_speed(tmp_path):
@@ -109,10 +110,13 @@ def test_a_swarmctl_plan_file_flown_from_mavproxy_cruises_at_the_missions_speed(
                          offboard_base_port=None, gcs_port=None)
     with Swarm(config) as swarm:
         model = swarm.vehicles[0].model
-        assert model.params["WP_SPEED"] < speed
+        assert model.params.si("WPNAV_SPEED") < speed
         proc = subprocess.Popen(
-            mavproxy(swarm.addresses[0][1], "wp load mission.waypoints", "repeat add 2 mode auto",
-                     "repeat add 2 arm throttle"),
+            # As with ArduCopter: arm outside AUTO, then AUTO and MISSION_START (MAVProxy's
+            # `long`), since an AUTO copter on the ground waits for a throttle it has not.
+            mavproxy(swarm.addresses[0][1], "wp load mission.waypoints",
+                     "repeat add 2 mode guided", "repeat add 2 arm throttle",
+                     "repeat add 2 mode auto", "repeat add 2 long MISSION_START"),
             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         fastest = 0.0
         try:

@@ -56,10 +56,10 @@ def test_leader_and_followers() -> None:
         assert [it.seq for it in items] == list(range(len(route.stops) + 2))
         assert [it.command for it in items] == [22] + [16] * len(route.stops) + [20]
         assert items[0].z == mission.altitude_m
-        e, n, _ = geodetic_to_enu(items[0].lat, items[0].lon, 0.0, o.lat, o.lon, 0.0)
+        e, n, _ = geodetic_to_enu(items[0].lat, items[0].lon, o.alt_m, o.lat, o.lon, o.alt_m)
         assert (e, n) == pytest.approx((de, dn), abs=0.02)
         for it, stop in zip(items[1:-1], route.stops, strict=True):
-            e, n, _ = geodetic_to_enu(it.lat, it.lon, 0.0, o.lat, o.lon, 0.0)
+            e, n, _ = geodetic_to_enu(it.lat, it.lon, o.alt_m, o.lat, o.lon, o.alt_m)
             assert (e, n) == pytest.approx((stop.east_m + de, stop.north_m + dn), abs=0.02)
             assert it.param1 == hold_time_s(stop.hover_s)
     assert any(it.param1 > 0 for it in missions[0].items[1:-1])

@@ -46,7 +46,7 @@ def test_off_plan_samples_are_joined_straight_and_move_no_leg() -> None:
 
 
 def test_a_sample_within_tolerance_of_its_leg_counts_on_it() -> None:
-    """The vehicle turns 2 m short of a waypoint (WP_RADIUS), a little off the ideal leg."""
+    """The vehicle turns 2 m short of a waypoint (WPNAV_RADIUS), a little off the ideal leg."""
     odo = Odometer((0.0, 0.0), CORNERS)
     for e, n in [(398.0, 0.0), (398.5, 100.0), (400.0, 500.0)]:
         odo.add(e, n)

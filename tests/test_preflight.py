@@ -49,7 +49,7 @@ def test_the_charge_must_cover_the_flight_above_the_failsafe() -> None:
     assert check({1: ready(1, 0.0, battery_pct=16.0), 2: ready(2, 5.0)}) == {
         1: ["battery 16 % at or below its 20 % failsafe"]}
     assert check({1: ready(1, 0.0), 2: ready(2, 5.0)}, batteries={1: BATTERY, 2: None}) == {
-        2: ["battery parameters (BATT_CAP_WH, FS_BATT_PCT) not read"]}
+        2: ["battery parameters (BATT_CAPACITY, BATT_LOW_MAH) not read"]}
 
 
 def test_where_it_stands_its_fix_and_its_state() -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from swarmctl.flight_energy import DEFAULT_BATTERY_WH
 from tests.conftest import free_udp_port, free_udp_port_block
 
 SWARMCTL = [sys.executable, "-m", "swarmctl"]
@@ -57,7 +58,7 @@ def test_run_writes_report_tlog_and_plot(mission_file: Path, tmp_path: Path) -> 
     assert report["flown_distance_m"] == pytest.approx(report["planned_distance_m"], rel=0.01)
     # The plan's energy estimate is what the simulated battery paid (issue 17, case 10).
     planned = json.loads((out / "plan.json").read_text())["flight_energy"]
-    assert planned["feasible"] and planned["battery_wh"] == 100.0
+    assert planned["feasible"] and planned["battery_wh"] == DEFAULT_BATTERY_WH  # the sim's
     assert planned["energy_wh"] == pytest.approx(report["vehicles"]["1"]["energy_j"] / 3600,
                                                  rel=0.05)
     assert (out / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -107,7 +107,7 @@ def test_python_m_vehicles_sim_runs_one_vehicle_with_its_index():
     [
         (["--speedup", "500"], "speedup must be in [1, 200]"),
         (["--home", "47.3"], "--home wants LAT,LON"),
-        (["--param", "FS_BATT_PCT=150"], "FS_BATT_PCT=150 is outside"),
+        (["--param", "FENCE_ENABLE=2"], "FENCE_ENABLE=2 is outside"),
         (["--param", "NOPE=1"], "NAME one of"),
         (["--vehicles", "300"], "at most 250 vehicles"),
     ],

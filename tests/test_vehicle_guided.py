@@ -125,24 +125,26 @@ def test_a_velocity_setpoint_lasts_guid_timeout_and_is_ignored_outside_guided() 
 
 
 def test_the_fence_flag_shows_only_when_a_fence_is_on() -> None:
+    """As on ArduCopter: present while FENCE_TYPE has a fence (7 by default), enabled only
+    with FENCE_ENABLE."""
     with Swarm(config()) as swarm, GroundStation(swarm.addresses[0]) as gcs:
         gcs.heartbeat()
         fence = mavlink.MAV_SYS_STATUS_GEOFENCE
         status = gcs.recv(["SYS_STATUS"], 3.0)
         assert status is not None
-        assert not status.onboard_control_sensors_present & fence
+        assert status.onboard_control_sensors_present & fence
         assert not status.onboard_control_sensors_enabled & fence
-        gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"FENCE_RADIUS", 50.0,
+        gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"FENCE_ENABLE", 1.0,
                                                    mavlink.MAV_PARAM_TYPE_REAL32))
         status = gcs.recv(["SYS_STATUS"], 3.0,
-                          lambda m: bool(m.onboard_control_sensors_present & fence))
+                          lambda m: bool(m.onboard_control_sensors_enabled & fence))
         assert status is not None
         assert status.onboard_control_sensors_enabled & fence
         assert status.onboard_control_sensors_health & fence  # at home: not breached
 
 
 def test_the_charge_state_follows_the_failsafe_level() -> None:
-    params = {"BATT_CAP_WH": 20.0, "FS_BATT_PCT": 90.0}  # LOW after about 30 s of hover
+    params = {"BATT_CAPACITY": 1300.0, "BATT_LOW_MAH": 1170.0}  # 20 Wh, LOW at 90 %: ~30 s
     with Swarm(config(params=params, speedup=20.0)) as swarm, \
             GroundStation(swarm.addresses[0]) as gcs:
         gcs.heartbeat()

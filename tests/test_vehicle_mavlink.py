@@ -221,14 +221,14 @@ def test_parameters_list_read_and_set(gcs):
     gcs.send(mavlink.MAVLink_param_request_list_message(1, 1))
     names = {gcs.recv(["PARAM_VALUE"]).param_id for _ in PARAM_SPECS}
     assert names == {spec.name for spec in PARAM_SPECS}
-    gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"FS_BATT_PCT", 35.0,
+    gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"RTL_ALT", 3500.0,
                                                mavlink.MAV_PARAM_TYPE_REAL32))
-    assert gcs.recv(["PARAM_VALUE"]).param_value == 35.0
-    gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"FS_BATT_PCT", 400.0,
+    assert gcs.recv(["PARAM_VALUE"]).param_value == 3500.0
+    gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"RTL_ALT", -400.0,
                                                mavlink.MAV_PARAM_TYPE_REAL32))
-    assert gcs.recv(["PARAM_VALUE"]).param_value == 35.0
-    gcs.send(mavlink.MAVLink_param_request_read_message(1, 1, b"FS_BATT_PCT", -1))
-    assert gcs.recv(["PARAM_VALUE"]).param_value == 35.0
+    assert gcs.recv(["PARAM_VALUE"]).param_value == 3500.0
+    gcs.send(mavlink.MAVLink_param_request_read_message(1, 1, b"RTL_ALT", -1))
+    assert gcs.recv(["PARAM_VALUE"]).param_value == 3500.0
 
 
 def take_off(gcs: GroundStation, alt: float = 10.0) -> None:
@@ -244,7 +244,7 @@ def is_rtl(msg: mavlink.MAVLink_message) -> bool:
 
 
 def test_battery_drained_triggers_rtl_seen_by_the_client():
-    params = {"BATT_CAP_WH": 1.0, "FS_BATT_PCT": 60.0}
+    params = {"BATT_CAPACITY": 65.0, "BATT_LOW_MAH": 39.0}  # 1 Wh, failsafe at 60 %
     with Swarm(config(params=params, speedup=50.0)) as swarm, \
             GroundStation(swarm.addresses[0]) as gcs:
         gcs.heartbeat()
@@ -258,7 +258,7 @@ def test_battery_drained_triggers_rtl_seen_by_the_client():
 
 
 def test_lost_gcs_heartbeat_triggers_rtl_after_the_set_time():
-    with Swarm(config(params={"FS_GCS_TIMEOUT": 1.0})) as swarm, \
+    with Swarm(config(params={"FS_GCS_ENABLE": 1.0, "FS_GCS_TIMEOUT": 1.0})) as swarm, \
             GroundStation(swarm.addresses[0]) as gcs:
         gcs.heartbeat()
         take_off(gcs)

@@ -51,8 +51,9 @@ def rtl_item(seq: int) -> MissionItem:
 
 
 def flying(params: dict[str, float] | None = None) -> VehicleModel:
-    return VehicleModel(HOME, Params({"WP_SPEED": 10.0, "WP_SPEED_UP": 2.5,
-                                      "WP_SPEED_DN": 1.5, "WP_RADIUS": 2.0, **(params or {})}))
+    return VehicleModel(HOME, Params({"WPNAV_SPEED": 1000.0, "WPNAV_SPEED_UP": 250.0,
+                                      "WPNAV_SPEED_DN": 150.0, "WPNAV_RADIUS": 200.0,
+                                      **(params or {})}))
 
 
 def run(model: VehicleModel, seconds: float, step: float = 0.5) -> None:
@@ -117,7 +118,7 @@ def test_step_size_does_not_change_where_the_vehicle_is():
 
 
 def test_rtl_item_flies_home_lands_and_disarms():
-    model = flying({"RTL_ALT_M": 15.0})
+    model = flying({"RTL_ALT": 1500.0})
     model.replace_mission([home_item(), takeoff_item(10.0), waypoint(2, 50.0, 0.0, 10.0),
                            rtl_item(3)])
     model.arm()
@@ -142,7 +143,7 @@ def test_guided_takeoff_needs_guided_mode_and_arming():
 
 
 def test_low_battery_triggers_rtl():
-    model = flying({"BATT_CAP_WH": 0.1, "FS_BATT_PCT": 50.0})
+    model = flying({"BATT_CAPACITY": 6.5, "BATT_LOW_MAH": 3.25})  # 0.1 Wh, RTL at half
     model.set_mode(CopterMode.GUIDED)
     model.arm()
     model.takeoff(10.0)
@@ -153,13 +154,13 @@ def test_low_battery_triggers_rtl():
 
 
 def test_geofence_triggers_rtl_at_the_radius():
-    model = flying({"FENCE_RADIUS": 50.0})
+    model = flying({"FENCE_ENABLE": 1.0, "FENCE_RADIUS": 50.0})
     model.replace_mission([home_item(), takeoff_item(10.0), waypoint(2, 100.0, 0.0, 10.0)])
     model.arm()
     model.start_mission()
     run(model, 4.0 + 5.5, step=0.1)
     assert model.mode == CopterMode.RTL and model.failsafe == "fence"
-    assert 50.0 < model.home_distance_m < 51.1
+    assert 50.0 <= model.home_distance_m < 51.1  # on the radius is out, as in ArduCopter
 
 
 def test_auto_needs_a_mission():
@@ -234,6 +235,7 @@ def test_stream_schedule_keeps_the_set_rate():
 
 def test_params_refuse_out_of_range_values():
     params = Params()
-    assert params.set("FS_BATT_PCT", 30.0) and params["FS_BATT_PCT"] == 30.0
-    assert not params.set("FS_BATT_PCT", 120.0) and params["FS_BATT_PCT"] == 30.0
+    assert params.set("FENCE_RADIUS", 30.0) and params["FENCE_RADIUS"] == 30.0
+    assert not params.set("FENCE_RADIUS", 29.0) and params["FENCE_RADIUS"] == 30.0
+    assert not params.set("FENCE_RADIUS", math.nan) and params["FENCE_RADIUS"] == 30.0
     assert not params.set("NO_SUCH", 1.0)

@@ -65,20 +65,20 @@ def test_only_the_right_key_commands_a_signing_vehicle() -> None:
             assert ack.get_signed() and good.mav.signing.goodsig_count > 0
             assert answered(bare) is None and answered(wrong) is None
             for conn in (bare, wrong):
-                conn.mav.send(param_set("FENCE_RADIUS", 77.0))
+                conn.mav.send(param_set("RTL_ALT", 7700.0))
             settle()
-            assert vehicle.model.params["FENCE_RADIUS"] == 0.0
+            assert vehicle.model.params["RTL_ALT"] == 1500.0
             # MAVLink 1 has no signature at all: refused too.
             legacy = mavlink.MAVLink(None, 255, 190)
             legacy.WIRE_PROTOCOL_VERSION = "1.0"
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as v1:
-                v1.sendto(param_set("FENCE_RADIUS", 66.0).pack(legacy, force_mavlink1=True),
+                v1.sendto(param_set("RTL_ALT", 6600.0).pack(legacy, force_mavlink1=True),
                           address)
             settle()
-            assert vehicle.model.params["FENCE_RADIUS"] == 0.0
-            good.mav.send(param_set("FENCE_RADIUS", 55.0))
+            assert vehicle.model.params["RTL_ALT"] == 1500.0
+            good.mav.send(param_set("RTL_ALT", 5500.0))
             settle()
-            assert vehicle.model.params["FENCE_RADIUS"] == 55.0
+            assert vehicle.model.params["RTL_ALT"] == 5500.0
             assert vehicle.signing is not None and vehicle.signing.dropped >= 5
         finally:
             for conn in (good, bare, wrong):
@@ -91,26 +91,26 @@ def test_a_replayed_frame_is_dropped_even_from_another_socket() -> None:
         vehicle, address = swarm.vehicles[0], swarm.addresses[0]
         good = client(address, KEY)
         try:
-            old = param_set("FENCE_RADIUS", 40.0).pack(good.mav)
+            old = param_set("RTL_ALT", 4000.0).pack(good.mav)
             good.write(old)
             settle()
-            assert vehicle.model.params["FENCE_RADIUS"] == 40.0
-            good.mav.send(param_set("FENCE_RADIUS", 60.0))
+            assert vehicle.model.params["RTL_ALT"] == 4000.0
+            good.mav.send(param_set("RTL_ALT", 6000.0))
             settle()
             before = vehicle.signing.dropped if vehicle.signing else 0
             replayer.sendto(old, address)  # same link id, system and component, older stamp
             good.write(old)
             settle()
-            assert vehicle.model.params["FENCE_RADIUS"] == 60.0
+            assert vehicle.model.params["RTL_ALT"] == 6000.0
             assert vehicle.signing is not None and vehicle.signing.dropped == before + 2
             # A forged frame claiming the stream's far future does not lock the stream out
             # (pymavlink's own check records the timestamp before it checks the signature).
-            forged = bytearray(param_set("FENCE_RADIUS", 99.0).pack(good.mav))
+            forged = bytearray(param_set("RTL_ALT", 9900.0).pack(good.mav))
             forged[-12:-6] = (now_stamp() + 10**9).to_bytes(6, "little")
             replayer.sendto(bytes(forged), address)
-            good.mav.send(param_set("FENCE_RADIUS", 70.0))
+            good.mav.send(param_set("RTL_ALT", 7000.0))
             settle()
-            assert vehicle.model.params["FENCE_RADIUS"] == 70.0
+            assert vehicle.model.params["RTL_ALT"] == 7000.0
         finally:
             good.close()
 

@@ -7,6 +7,7 @@ to 14540+i and 14550, listening on 14580+i, homed i*spacing metres east of --hom
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import click
 
@@ -36,15 +37,17 @@ from vehicles_sim.swarm import (
 @click.option("--position-rate", default=5.0, show_default=True,
               help="GLOBAL_POSITION_INT rate, Hz.")
 @click.option("--param", "params", multiple=True, help="NAME=VALUE, repeatable.")
+@click.option("--params-dir", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Load and store parameters in DIR/vehicleN.parm.")
 def main(index: int, vehicles: int, speedup: float, home: str | None, spacing: float,
          offboard_port: int, gcs_port: int, listen_port: int, position_rate: float,
-         params: tuple[str, ...]) -> None:
+         params: tuple[str, ...], params_dir: Path | None) -> None:
     """Run simulated MAVLink vehicles until Ctrl-C or SIGTERM."""
     try:
         config = runner.swarm_config(
             vehicles=vehicles, first_index=index, speedup=speedup, home=home, spacing=spacing,
             offboard_port=offboard_port, gcs_port=gcs_port, listen_port=listen_port,
-            position_rate_hz=position_rate, params=params)
+            position_rate_hz=position_rate, params=params, params_dir=params_dir)
         swarm = Swarm(config)
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None

@@ -42,3 +42,18 @@ class SimClock:
 def time_boot_ms(sim_s: float) -> int:
     """MAVLink time_boot_ms (uint32, wraps after 49.7 days of simulated time)."""
     return int(sim_s * 1000.0) & 0xFFFFFFFF
+
+
+def seconds_until(utc_s: float, hour: float, minute: float, second: float) -> float:
+    """Seconds from Unix time `utc_s` to the next UTC time of day hour:minute:second (-1: not
+    given), as ArduPilot's AP_RTC::get_time_utc counts them for NAV_DELAY: the largest field
+    given sets the period (a day, an hour, a minute); nothing given is no wait. A -1 below a
+    given field counts as 0 (ArduPilot's arithmetic would take it as -1)."""
+    fields = (hour, minute, second)
+    given = [i for i, value in enumerate(fields) if value != -1.0]
+    if not given:
+        return 0.0
+    period = (86_400.0, 3_600.0, 60.0)[given[0]]
+    target = sum(max(value, 0.0) * unit for value, unit in zip(fields, (3_600.0, 60.0, 1.0),
+                                                                   strict=True))
+    return (target - utc_s) % period

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from vehicles_sim.mission import ABSOLUTE_FRAMES, RELATIVE_FRAMES, yaw_error
 from vehicles_sim.modes import CopterMode, parse_mode
 from vehicles_sim.vehicle import MAX_ALT_M, VehicleModel
 
@@ -37,10 +38,28 @@ class CommandArgs:
     params: tuple[float, float, float, float, float, float, float]
     lat: float
     lon: float
+    frame: int | None = None
+    """COMMAND_INT's frame; None for COMMAND_LONG."""
 
     @property
     def alt(self) -> float:
         return self.params[6]
+
+
+def _set_home(v: VehicleModel, args: CommandArgs) -> bool:
+    """DO_SET_HOME as ArduCopter reads it: param1 1 (or lat and lon 0) is here; 0 is the
+    location, its altitude AMSL from COMMAND_LONG (ArduCopter takes it in MAV_FRAME_GLOBAL)
+    or in COMMAND_INT's frame, GLOBAL or GLOBAL_RELATIVE_ALT (or their _INT forms)."""
+    p = args.params
+    if p[0] == 1.0 or (p[0] == 0.0 and args.lat == 0.0 and args.lon == 0.0):
+        return v.set_home()
+    if p[0] != 0.0 or not _position_ok(args.lat, args.lon, args.alt):
+        return False
+    if args.frame is None or args.frame in ABSOLUTE_FRAMES:
+        return v.set_home((args.lat, args.lon, args.alt))
+    if args.frame in RELATIVE_FRAMES:
+        return v.set_home((args.lat, args.lon, v.frame.alt0 + args.alt))
+    return False
 
 
 def flight_command(v: VehicleModel, command: int, args: CommandArgs) -> int | None:
@@ -75,9 +94,23 @@ def flight_command(v: VehicleModel, command: int, args: CommandArgs) -> int | No
         ok = seq is not None and v.set_current(seq)
     elif command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
         ok = math.isfinite(p[1]) and v.set_speed(p[1])
+    elif command == mavlink.MAV_CMD_DO_SET_HOME:
+        ok = _set_home(v, args)
+    elif command == mavlink.MAV_CMD_CONDITION_YAW:
+        yaw = p[:4]
+        if not all(map(math.isfinite, yaw)) or yaw_error(*yaw) != mavlink.MAV_MISSION_ACCEPTED:
+            return denied
+        ok = v.condition_yaw(p[0], p[1], int(p[2]), p[3] == 1.0)
     elif command == mavlink.MAV_CMD_DO_REPOSITION:
         ok = _position_ok(args.lat, args.lon, args.alt) and v.reposition(args.lat, args.lon,
                                                                           args.alt)
+    elif command == mavlink.MAV_CMD_DO_FENCE_ENABLE:
+        action = as_index(p[0])
+        if action is None:
+            return denied
+        if not v.fence_enable(action):  # ArduCopter: FAILED for no fence or another action
+            return mavlink.MAV_RESULT_FAILED
+        ok = True
     else:
         return None
     return mavlink.MAV_RESULT_ACCEPTED if ok else denied

@@ -17,6 +17,7 @@ import asyncio
 import logging
 import math
 from collections import OrderedDict
+from pathlib import Path
 from typing import cast
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -28,6 +29,8 @@ from vehicles_sim.faults import Faults, FaultSpec
 from vehicles_sim.mission import DEFAULT_CAPACITY
 from vehicles_sim.mission_transfer import REQUEST_TIMEOUT_S, MissionServer
 from vehicles_sim.modes import parse_mode
+from vehicles_sim.protocol_version import MSG_ID as PROTOCOL_VERSION_ID
+from vehicles_sim.protocol_version import protocol_version
 from vehicles_sim.signing import SignedParser, SigningState, now_stamp
 from vehicles_sim.vehicle import Event, VehicleModel
 
@@ -44,6 +47,7 @@ log = logging.getLogger(__name__)
 ON_DEMAND = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: telemetry.heartbeat,
     **{msg_id: builder for msg_id, (builder, _) in telemetry.STREAMS.items()},
+    PROTOCOL_VERSION_ID: lambda _: protocol_version(),
 }
 """Messages a client may ask for with MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION too)."""
 
@@ -62,15 +66,20 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         capacity: int = DEFAULT_CAPACITY,
         request_timeout_s: float = REQUEST_TIMEOUT_S,
         signing_key: bytes | None = None,
+        param_file: Path | None = None,
     ):
         self.sysid = sysid
+        self.param_file = param_file
+        """Where the parameters are stored (None: nowhere, they last as long as the process)."""
         self.model = model
         self.clock = clock
         self.destinations = list(destinations)
         self.peers: dict[Address, float] = {}
         self.streams = telemetry.StreamSchedule(rates_hz)
-        self.missions = MissionServer(self.send, lambda: self.model.mission,
-                                      self.model.replace_mission, capacity, request_timeout_s)
+        self.missions = MissionServer(
+            self.send, lambda: self.model.mission, self.model.replace_mission, capacity,
+            request_timeout_s, fence=(lambda: self.model.fence_items, self.model.replace_fence),
+            rally=(lambda: self.model.rally_items, self.model.replace_rally))
         self.address: Address | None = None
         self._faults = Faults(faults, sysid) if faults else None
         self._mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
@@ -129,7 +138,9 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             self._next_heartbeat = max(self._next_heartbeat + 1.0, wall)
             self.send(telemetry.heartbeat(self.model))
         for msg_id in self.streams.due(wall):
-            self.send(telemetry.STREAMS[msg_id][0](self.model))
+            msg = telemetry.STREAMS[msg_id][0](self.model)
+            if msg is not None:  # FENCE_STATUS only while a fence is on
+                self.send(msg)
         self._expire_peers(wall)
 
     def _sendto(self, data: bytes, addr: Address) -> None:
@@ -185,7 +196,7 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         elif kind == "COMMAND_INT":
             p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
                  msg.z)
-            self._command(msg, CommandArgs(p, msg.x / 1e7, msg.y / 1e7))
+            self._command(msg, CommandArgs(p, msg.x / 1e7, msg.y / 1e7, msg.frame))
         elif kind == "SET_MODE":
             mode = parse_mode(msg.custom_mode)
             if mode is not None:
@@ -212,7 +223,8 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
                 self._send_param(msg.param_id)
         elif kind == "PARAM_SET":
             if msg.param_id in self.model.params.names():
-                self.model.params.set(msg.param_id, msg.param_value)
+                if self.model.params.set(msg.param_id, msg.param_value) and self.param_file:
+                    self.model.params.save(self.param_file)  # as ArduPilot: every set is kept
                 self._send_param(msg.param_id)
         else:
             self.missions.handle(msg, wall)
@@ -282,6 +294,10 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
                 mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         if command == mavlink.MAV_CMD_GET_HOME_POSITION:
             return mavlink.MAV_RESULT_ACCEPTED, telemetry.home_position(self.model)
+        if command == mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION:
+            return mavlink.MAV_RESULT_ACCEPTED, protocol_version()
+        if command == mavlink.MAV_CMD_PREFLIGHT_STORAGE:
+            return self._storage(p[0]), None
         return mavlink.MAV_RESULT_UNSUPPORTED, None
 
     def _build(self, msg_id: int) -> mavlink.MAVLink_message | None:
@@ -289,6 +305,25 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             return telemetry.autopilot_version(self.model, self.sysid)
         builder = ON_DEMAND.get(msg_id)
         return builder(self.model) if builder else None
+
+    def _storage(self, action: float) -> int:
+        """MAV_CMD_PREFLIGHT_STORAGE param1: 0 reloads the stored parameters, 1 stores them,
+        2 resets them to their defaults (stored too). Not while armed: a reload could change
+        a failsafe in flight."""
+        if action not in (0.0, 1.0, 2.0):
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        if self.param_file is None or self.model.armed:
+            return mavlink.MAV_RESULT_DENIED
+        params = self.model.params
+        if action == 0.0:
+            if not self.param_file.exists():
+                return mavlink.MAV_RESULT_FAILED
+            params.load(self.param_file)
+            return mavlink.MAV_RESULT_ACCEPTED
+        if action == 2.0:
+            params.reset()
+        params.save(self.param_file)
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def _send_param(self, name: str) -> None:
         params = self.model.params
@@ -314,16 +349,21 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             return telemetry.mission_current(self.model, int(event.value))  # type: ignore[arg-type]
         if event.kind == "mode":
             return telemetry.heartbeat(self.model)
+        if event.kind == "home":  # ArduPilot sends the new home at once
+            return telemetry.home_position(self.model)
         text = str(event.value)
-        severity = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith("PreArm")
+        severity = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith(("PreArm", "Arm:"))
                     else mavlink.MAV_SEVERITY_WARNING if text.startswith("Failsafe")
+                    else mavlink.MAV_SEVERITY_NOTICE if "fence" in text.lower()  # as AC_Fence
                     else mavlink.MAV_SEVERITY_INFO)
         return mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
 
     def _check_gcs(self, wall: float) -> None:
-        """Lost ground-station heartbeats (wall seconds, FS_GCS_TIMEOUT) -> RTL, once per loss."""
-        timeout = self.model.params["FS_GCS_TIMEOUT"]
-        if timeout <= 0 or self._last_gcs is None or wall - self._last_gcs <= timeout:
+        """Lost ground-station heartbeats (FS_GCS_ENABLE, FS_GCS_TIMEOUT wall seconds) -> RTL,
+        once per loss."""
+        params = self.model.params
+        if (params["FS_GCS_ENABLE"] == 0 or self._last_gcs is None
+                or wall - self._last_gcs <= params["FS_GCS_TIMEOUT"]):
             return
         self._last_gcs = None
         self.model.trigger_failsafe("gcs")

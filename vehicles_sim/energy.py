@@ -17,6 +17,8 @@ CELLS = 4
 FULL_CELL_V = 4.2
 EMPTY_CELL_V = 3.5
 """A 4S lithium-polymer pack whose voltage falls linearly with charge (shown in SYS_STATUS)."""
+MEAN_PACK_V = CELLS * (FULL_CELL_V + EMPTY_CELL_V) / 2
+"""The pack's voltage averaged over a full discharge: what converts its mAh to Wh."""
 
 
 def flight_power(horizontal_speed_mps: float, rotor: RotorcraftParams) -> float:

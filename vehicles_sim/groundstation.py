@@ -17,6 +17,7 @@ from vehicles_sim.mission import MissionItem
 from vehicles_sim.mission_transfer import item_from_message, item_to_message
 
 Address = tuple[str, int]
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 
 
 class GroundStation:
@@ -83,15 +84,17 @@ class GroundStation:
         return msg.target_system in (0, self.sysid)
 
     def upload(self, items: list[MissionItem], timeout_s: float = 30.0,
-               retry_s: float = 0.5) -> int | None:
-        """Upload `items`; the MISSION_ACK result, or None if the transfer never finished."""
+               retry_s: float = 0.5, mission_type: int = MISSION) -> int | None:
+        """Upload `items` as a `mission_type` plan; the MISSION_ACK result, or None if the
+        transfer never finished."""
         count = mavlink.MAVLink_mission_count_message(
-            *self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+            *self.target, len(items), mission_type)
         last: mavlink.MAVLink_message = count
         self.send(last)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], retry_s, self._for_us)
+            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], retry_s,
+                            lambda m: self._for_us(m) and m.mission_type == mission_type)
             if msg is None:
                 self.send(last)
                 continue
@@ -101,26 +104,28 @@ class GroundStation:
             self.send(last)
         return None
 
-    def download(self, timeout_s: float = 10.0, retry_s: float = 0.5
-                 ) -> list[MissionItem] | None:
-        """Download the mission with MISSION_REQUEST_INT, re-requesting what gets lost."""
+    def download(self, timeout_s: float = 10.0, retry_s: float = 0.5,
+                 mission_type: int = MISSION) -> list[MissionItem] | None:
+        """Download a `mission_type` plan with MISSION_REQUEST_INT, re-requesting what gets
+        lost."""
         request_list = mavlink.MAVLink_mission_request_list_message(
-            *self.target, mavlink.MAV_MISSION_TYPE_MISSION)
+            *self.target, mission_type)
         deadline = time.monotonic() + timeout_s
         count = None
         while count is None and time.monotonic() < deadline:
             self.send(request_list)
-            msg = self.recv(["MISSION_COUNT"], retry_s)
+            msg = self.recv(["MISSION_COUNT"], retry_s, lambda m: m.mission_type == mission_type)
             count = None if msg is None else msg.count
         if count is None:
             return None
         items: list[MissionItem] = []
         while len(items) < count and time.monotonic() < deadline:
             self.send(mavlink.MAVLink_mission_request_int_message(
-                *self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION))
-            msg = self.recv(["MISSION_ITEM_INT"], retry_s, lambda m: m.seq == len(items))
+                *self.target, len(items), mission_type))
+            msg = self.recv(["MISSION_ITEM_INT"], retry_s,
+                            lambda m: m.seq == len(items) and m.mission_type == mission_type)
             if msg is not None:
                 items.append(item_from_message(msg))
         self.send(mavlink.MAVLink_mission_ack_message(
-            *self.target, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION))
+            *self.target, mavlink.MAV_MISSION_ACCEPTED, mission_type))
         return items if len(items) == count else None

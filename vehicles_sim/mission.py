@@ -16,12 +16,26 @@ NAV_LOITER_TIME = mavlink.MAV_CMD_NAV_LOITER_TIME
 NAV_RETURN_TO_LAUNCH = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
 NAV_LAND = mavlink.MAV_CMD_NAV_LAND
 NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+NAV_LOITER_UNLIM = mavlink.MAV_CMD_NAV_LOITER_UNLIM
+NAV_DELAY = mavlink.MAV_CMD_NAV_DELAY
 DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+DO_SET_HOME = mavlink.MAV_CMD_DO_SET_HOME
+CONDITION_YAW = mavlink.MAV_CMD_CONDITION_YAW
 
 FLOWN_NAV_COMMANDS = frozenset(
-    {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF}
+    {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_DELAY, NAV_RETURN_TO_LAUNCH, NAV_LAND,
+     NAV_TAKEOFF}
 )
-POSITIONED_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF})
+POSITIONED_COMMANDS = frozenset(
+    {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_LAND, NAV_TAKEOFF}
+)
+LOITERS = frozenset({NAV_LOITER_TIME, NAV_LOITER_UNLIM})
+FINITE_PARAMS = frozenset({NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_DELAY, DO_SET_HOME,
+                           CONDITION_YAW})
+"""Commands whose params 1-4 must all be finite, as ArduPilot's sanity check has it for every
+command but the few whose yaw (param4) may be NaN."""
+_INVALID_PARAM = (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID_PARAM2,
+                  mavlink.MAV_MISSION_INVALID_PARAM3, mavlink.MAV_MISSION_INVALID_PARAM4)
 
 RELATIVE_FRAMES = frozenset(
     {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -86,17 +100,26 @@ def check_item(item: MissionItem) -> int:
     """The MAV_MISSION_RESULT the vehicle answers for `item` (MAV_MISSION_ACCEPTED if it flies).
 
     Unknown NAV commands are refused (the vehicle could not fly past them); other commands
-    (DO_*, CONDITION_*) are stored and skipped, except DO_CHANGE_SPEED, which is obeyed.
-    Every parameter the vehicle reads must be finite and in range: a NaN or infinite hold or
-    acceptance radius is the answer's INVALID_PARAM, not a vehicle that hangs at a waypoint.
+    (DO_*, CONDITION_*) are stored and skipped, except DO_CHANGE_SPEED, DO_SET_HOME and
+    CONDITION_YAW, which are obeyed. Every parameter the vehicle reads must be finite and in
+    range: a NaN or infinite hold or acceptance radius is the answer's INVALID_PARAM, not a
+    vehicle that hangs at a waypoint.
     """
     is_nav = item.command < mavlink.MAV_CMD_NAV_LAST
     if is_nav and item.command not in FLOWN_NAV_COMMANDS:
         return mavlink.MAV_MISSION_UNSUPPORTED
-    frames = POSITION_FRAMES if item.command in POSITIONED_COMMANDS else ANY_FRAMES
-    if item.frame not in frames:
+    params = (item.param1, item.param2, item.param3, item.param4)
+    if item.command in FINITE_PARAMS:
+        for code, value in zip(_INVALID_PARAM, params, strict=True):
+            if not math.isfinite(value):
+                return code
+    if item.command == DO_SET_HOME and item.param1 not in (0.0, 1.0):
+        return mavlink.MAV_MISSION_INVALID_PARAM1
+    positioned = item.command in POSITIONED_COMMANDS or (
+        item.command == DO_SET_HOME and item.param1 == 0.0)
+    if item.frame not in (POSITION_FRAMES if positioned else ANY_FRAMES):
         return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-    if item.command in POSITIONED_COMMANDS:
+    if positioned:
         if not -90e7 <= item.x <= 90e7:
             return mavlink.MAV_MISSION_INVALID_PARAM5_X
         if not -180e7 <= item.y <= 180e7:
@@ -107,6 +130,42 @@ def check_item(item: MissionItem) -> int:
         return mavlink.MAV_MISSION_INVALID_PARAM1
     if item.command == NAV_WAYPOINT and not 0.0 <= item.param2 <= MAX_ACCEPT_RADIUS_M:
         return mavlink.MAV_MISSION_INVALID_PARAM2
+    if item.command == NAV_DELAY:
+        return delay_error(*params)
+    if item.command == CONDITION_YAW:
+        return yaw_error(*params)
+    return mavlink.MAV_MISSION_ACCEPTED
+
+
+def delay_error(seconds: float, hour: float, minute: float, second: float) -> int:
+    """NAV_DELAY's parameters checked (finite already): a delay of 0 < param1 <= MAX_HOLD_S,
+    or (param1 0 or -1, read alike by ArduCopter) a UTC time of day in params 2-4, each
+    whole and in range or -1 (not given)."""
+    if seconds > 0.0:
+        return (mavlink.MAV_MISSION_ACCEPTED if seconds <= MAX_HOLD_S
+                else mavlink.MAV_MISSION_INVALID_PARAM1)
+    if seconds not in (0.0, -1.0):
+        return mavlink.MAV_MISSION_INVALID_PARAM1
+    for code, value, top in zip(_INVALID_PARAM[1:], (hour, minute, second), (23, 59, 59),
+                                strict=True):
+        if value != -1.0 and not (value == int(value) and 0 <= value <= top):
+            return code
+    return mavlink.MAV_MISSION_ACCEPTED
+
+
+def yaw_error(angle: float, rate: float, direction: float, relative: float) -> int:
+    """CONDITION_YAW's parameters checked (finite already), as ArduCopter's command handler
+    checks them and as MAVLink defines them: angle 0..360 deg, rate >= 0 deg/s (0: the
+    default), direction -1 (counter-clockwise), 0 (shortest, or clockwise when relative)
+    or 1, and 0 (absolute) or 1 (relative)."""
+    if not 0.0 <= angle <= 360.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM1
+    if rate < 0.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM2
+    if direction not in (-1.0, 0.0, 1.0):
+        return mavlink.MAV_MISSION_INVALID_PARAM3
+    if relative not in (0.0, 1.0):
+        return mavlink.MAV_MISSION_INVALID_PARAM4
     return mavlink.MAV_MISSION_ACCEPTED
 
 

@@ -40,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--policy-key", type=Path, default=None)
     p.add_argument("--bus-credentials", type=Path, default=None,
                    help="the run's zenoh user:password file (vehicles_sim.bus.auth)")
+    p.add_argument("--signing-key", type=Path, default=None,
+                   help="MAVLink 2 signing key file (vehicles_sim.signing)")
     p.add_argument("--no-policy-agent", action="store_true",
                    help="the leader: its policy lives with the decision maker in swarmctl run")
     return p
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> None:
     from vehicles_sim.bus.policy_msg import load_key
     from vehicles_sim.bus.session import open_session
     from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
+    from vehicles_sim.signing import load_signing_key
 
     args = _parser().parse_args(argv)
     # Taken by sigwait below, never by a handler: a handler that sets an Event the main
@@ -82,7 +85,8 @@ def main(argv: list[str] | None = None) -> None:
     swarm = Swarm(SwarmConfig(
         vehicles=1, first_index=args.index, speedup=args.speedup, home=(lat, lon, alt),
         spacing_m=args.spacing, offboard_base_port=args.offboard_port,
-        gcs_port=args.gcs_port, listen_base_port=0, params=runner.parse_params(args.param)))
+        gcs_port=args.gcs_port, listen_base_port=0, params=runner.parse_params(args.param),
+        signing_key=load_signing_key(args.signing_key) if args.signing_key else None))
     spec = DnnSpec(args.run, args.vehicles, args.model, args.input_size)
     key = load_key(args.policy_key) if args.policy_key else None
     auth = BusCredentials.load(args.bus_credentials) if args.bus_credentials else None

@@ -34,7 +34,7 @@ def parse_home(text: str) -> tuple[float, float, float]:
 
 
 def parse_params(pairs: Iterable[str]) -> dict[str, float]:
-    """['FS_BATT_PCT=25', ...] -> {'FS_BATT_PCT': 25.0}, checking names and ranges."""
+    """['RTL_ALT=3000', ...] -> {'RTL_ALT': 3000.0}, checking names and ranges."""
     params: dict[str, float] = {}
     for pair in pairs:
         name, sep, value = pair.partition("=")
@@ -56,7 +56,8 @@ def parse_params(pairs: Iterable[str]) -> dict[str, float]:
 def swarm_config(*, vehicles: int, speedup: float, home: str | None, spacing: float,
                  offboard_port: int, gcs_port: int, listen_port: int, position_rate_hz: float,
                  params: Iterable[str], first_index: int = 0,
-                 signing_key: Path | None = None) -> SwarmConfig:
+                 signing_key: Path | None = None,
+                 params_dir: Path | None = None) -> SwarmConfig:
     """The runners' options (0 = off for the two send ports) as a SwarmConfig; ValueError
     names the option that is wrong."""
     return SwarmConfig(
@@ -65,7 +66,8 @@ def swarm_config(*, vehicles: int, speedup: float, home: str | None, spacing: fl
         offboard_base_port=offboard_port or None, gcs_port=gcs_port or None,
         listen_base_port=listen_port, params=parse_params(params),
         rates_hz=position_rate(position_rate_hz),
-        signing_key=load_signing_key(signing_key) if signing_key else None)
+        signing_key=load_signing_key(signing_key) if signing_key else None,
+        params_dir=params_dir)
 
 
 def position_rate(rate_hz: float) -> dict[int, float]:

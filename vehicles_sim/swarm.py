@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from vehicles_sim.clock import SimClock
 from vehicles_sim.endpoint import MavlinkVehicle
@@ -52,6 +53,10 @@ class SwarmConfig:
     listen_base_port: int = LISTEN_BASE_PORT
     """0 binds each vehicle to a free port (tests); read them from `Swarm.addresses`."""
     host: str = "127.0.0.1"
+    """Where the vehicles send (the offboard and ground-station ports)."""
+    bind_host: str | None = None
+    """Where the vehicles listen; None: `host`. A vehicle on another machine than its
+    ground station listens on its own address and sends to the ground's."""
     params: dict[str, float] = field(default_factory=dict)
     rates_hz: dict[int, float] = field(default_factory=dict)
     faults: FaultSpec | None = None
@@ -60,6 +65,34 @@ class SwarmConfig:
     tick_s: float = 0.025
     signing_key: bytes | None = None
     """MAVLink 2 signing secret (32 bytes): every vehicle signs and takes only signed frames."""
+    params_dir: Path | None = None
+    """Where each vehicle stores its parameters (`param_file`); None: nowhere."""
+
+    def destinations(self, index: int) -> list[tuple[str, int]]:
+        """Where vehicle `index` sends everything: its offboard port and the ground port."""
+        out = []
+        if self.offboard_base_port is not None:
+            out.append((self.host, self.offboard_base_port + index))
+        if self.gcs_port is not None:
+            out.append((self.host, self.gcs_port))
+        return out
+
+
+def param_file(params_dir: Path, sysid: int) -> Path:
+    """Vehicle `sysid`'s parameter file in `params_dir` (MAVProxy's `param load` reads it)."""
+    return params_dir / f"vehicle{sysid}.parm"
+
+
+def stored_params(store: Path | None, cfg: SwarmConfig) -> Params:
+    """The values stored in `store` (when it exists), then the configuration's own: a
+    parameter given at start-up wins over the stored one, and is stored at the next save."""
+    params = Params()
+    if store is not None and store.exists():
+        for line in params.load(store):
+            log.warning("%s: skipped '%s' (unknown name or value out of range)", store, line)
+    for name, value in cfg.params.items():
+        params.set(name, value)
+    return params
 
 
 @dataclass(frozen=True)
@@ -130,6 +163,19 @@ class Swarm:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
+    def set_destinations(self, index: int, destinations: list[tuple[str, int]],
+                         timeout_s: float = 10.0) -> None:
+        """From now on vehicle `index` sends to `destinations` (and to whoever talks to it):
+        a controller that joins a vehicle already running tells it where it listens."""
+        if self._loop is None or self._thread is None:
+            raise RuntimeError("set_destinations needs a swarm started with start()")
+        vehicle = self.vehicles[index - self.config.first_index]
+
+        async def assign() -> None:
+            vehicle.destinations = list(destinations)
+
+        asyncio.run_coroutine_threadsafe(assign(), self._loop).result(timeout_s)
+
     def reports(self) -> list[VehicleReport]:
         """A consistent snapshot of every vehicle (taken on the swarm's loop when it runs)."""
         if self._loop is not None and self._thread is not None:
@@ -183,18 +229,15 @@ class Swarm:
         cfg = self.config
         home = LocalFrame(*cfg.home)
         for i in range(cfg.first_index, cfg.first_index + cfg.vehicles):
-            destinations = []
-            if cfg.offboard_base_port is not None:
-                destinations.append((cfg.host, cfg.offboard_base_port + i))
-            if cfg.gcs_port is not None:
-                destinations.append((cfg.host, cfg.gcs_port))
-            model = VehicleModel(home.offset(cfg.spacing_m * i, 0.0), Params(cfg.params))
+            destinations = cfg.destinations(i)
+            store = param_file(cfg.params_dir, i + 1) if cfg.params_dir else None
+            model = VehicleModel(home.offset(cfg.spacing_m * i, 0.0), stored_params(store, cfg))
             vehicle = MavlinkVehicle(i + 1, model, self.clock, destinations, cfg.faults,
                                      cfg.rates_hz, cfg.capacity, cfg.request_timeout_s,
-                                     cfg.signing_key)
+                                     cfg.signing_key, store)
             port = cfg.listen_base_port + i if cfg.listen_base_port else 0
             transport, _ = await loop.create_datagram_endpoint(
-                lambda vehicle=vehicle: vehicle, local_addr=(cfg.host, port))
+                lambda vehicle=vehicle: vehicle, local_addr=(cfg.bind_host or cfg.host, port))
             transports.append(transport)
             self.vehicles.append(vehicle)
 

@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from vehicles_sim.clock import time_boot_ms
 from vehicles_sim.energy import flight_power
 from vehicles_sim.modes import CopterMode
+from vehicles_sim.params import FENCE_ALT_MAX_BIT, FENCE_CIRCLE_BIT, FENCE_POLYGON_BIT, MAH_TO_WH
 from vehicles_sim.vehicle import VehicleModel
 
 SENSORS = (
@@ -26,21 +27,24 @@ SENSORS = (
 )
 """Present, enabled and healthy."""
 FENCE = mavlink.MAV_SYS_STATUS_GEOFENCE
-"""Present and enabled only while a fence is on (FENCE_RADIUS > 0), as ArduCopter reports
-it; healthy unless breached, so MAVProxy says "fence enabled" only when it is."""
+"""As ArduCopter reports it: present while FENCE_TYPE has a fence to enforce, enabled while
+FENCE_ENABLE is 1 and FENCE_ACTION acts, healthy unless breached; so MAVProxy says "fence
+present", and "fence enabled" only when it is."""
 
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 """What the vehicle does: GUIDED position and velocity setpoints in both forms
-(`vehicles_sim.setpoints`)."""
+(`vehicles_sim.setpoints`), fence and rally plans (`vehicles_sim.fence`, `.rally`)."""
 
 GUIDED_MODES = frozenset({CopterMode.AUTO, CopterMode.GUIDED, CopterMode.RTL, CopterMode.LAND})
 
-Builder = Callable[[VehicleModel], mavlink.MAVLink_message]
+Builder = Callable[[VehicleModel], mavlink.MAVLink_message | None]
+"""None: nothing to send now (FENCE_STATUS without a fence on)."""
 
 
 def heartbeat(v: VehicleModel) -> mavlink.MAVLink_message:
@@ -86,7 +90,7 @@ def gps_raw_int(v: VehicleModel) -> mavlink.MAVLink_message:
     speed = math.hypot(v.velocity[0], v.velocity[1])
     return mavlink.MAVLink_gps_raw_int_message(
         int(v.sim_time * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
-        round(alt * 1000), 80, 120, round(speed * 100), _heading_cdeg(v), 14)
+        round(alt * 1000), 80, 120, round(speed * 100), _course_cdeg(v), 14)
 
 
 def attitude(v: VehicleModel) -> mavlink.MAVLink_message:
@@ -105,17 +109,18 @@ def vfr_hud(v: VehicleModel) -> mavlink.MAVLink_message:
 
 def sys_status(v: VehicleModel) -> mavlink.MAVLink_message:
     volts = v.battery.voltage
-    present = SENSORS | (FENCE if v.params["FENCE_RADIUS"] > 0 else 0)
+    present = SENSORS | (FENCE if v.fences_present else 0)
+    enabled = SENSORS | (FENCE if v.fence_on and v.params["FENCE_ACTION"] != 0 else 0)
     healthy = SENSORS | (0 if v.outside_fence else FENCE)
     return mavlink.MAVLink_sys_status_message(
-        present, present, healthy, 100, round(volts * 1000), round(_current_a(v) * 100),
+        present, enabled, healthy, 100, round(volts * 1000), round(_current_a(v) * 100),
         round(v.battery.remaining_pct), 0, 0, 0, 0, 0, 0)
 
 
 def battery_status(v: VehicleModel) -> mavlink.MAVLink_message:
     cell_mv = round(v.battery.voltage / 4 * 1000)
     cells = [cell_mv] * 4 + [65535] * 6
-    used_mah = v.battery.used_j / v.battery.voltage / 3.6
+    used_mah = v.battery.used_j / 3600.0 / MAH_TO_WH  # the unit BATT_CAPACITY counts in
     return mavlink.MAVLink_battery_status_message(
         0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, cells,
         round(_current_a(v) * 100), round(used_mah), round(v.battery.used_j / 100),
@@ -124,10 +129,10 @@ def battery_status(v: VehicleModel) -> mavlink.MAVLink_message:
 
 
 def charge_state(v: VehicleModel) -> int:
-    """LOW at the failsafe level FS_BATT_PCT (the vehicle is going home), CRITICAL at half
-    of it, EMERGENCY when empty; OK above. FS_BATT_PCT = 0 (failsafe off) keeps LOW and
+    """LOW at the failsafe level BATT_LOW_MAH (the vehicle is going home), CRITICAL at half
+    of it, EMERGENCY when empty; OK above. BATT_LOW_MAH = 0 (failsafe off) keeps LOW and
     CRITICAL off, as ArduPilot's levels are off at 0."""
-    pct, low = v.battery.remaining_pct, v.params["FS_BATT_PCT"]
+    pct, low = v.battery.remaining_pct, v.low_battery_pct
     if pct <= 0.0:
         return mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
     if low > 0 and pct <= low / 2:
@@ -167,12 +172,33 @@ def mission_current(v: VehicleModel, seq: int | None = None) -> mavlink.MAVLink_
     return mavlink.MAVLink_mission_current_message(current, total, int(v.mission_state), 0)
 
 
+def fence_status(v: VehicleModel) -> mavlink.MAVLink_message | None:
+    """FENCE_STATUS while a fence is on, as ArduCopter sends it: breached now, breaches so
+    far, the kind (boundary over altitude), the boot time of the first of the latest run;
+    no avoidance is modelled, so nothing mitigates."""
+    if not v.fence_on:
+        return None
+    breaches = v.fence_breaches
+    kind = (mavlink.FENCE_BREACH_BOUNDARY if breaches & (FENCE_CIRCLE_BIT | FENCE_POLYGON_BIT)
+            else mavlink.FENCE_BREACH_MAXALT if breaches & FENCE_ALT_MAX_BIT
+            else mavlink.FENCE_BREACH_NONE)
+    return mavlink.MAVLink_fence_status_message(
+        int(breaches != 0), v.fence_breach_count, kind, time_boot_ms(v.fence_breach_time),
+        mavlink.FENCE_MITIGATE_NONE)
+
+
 def autopilot_version(v: VehicleModel, uid: int) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_autopilot_version_message(
         CAPABILITIES, 0x04050000 | 0xFF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid)
 
 
 def _heading_cdeg(v: VehicleModel) -> int:
+    """Where the vehicle points (`VehicleModel.heading_deg`), cdeg."""
+    return round(v.heading_deg * 100) % 36000
+
+
+def _course_cdeg(v: VehicleModel) -> int:
+    """Where it moves (GPS_RAW_INT's course over ground), cdeg; 0 standing still."""
     ve, vn, _ = v.velocity
     if ve == 0.0 and vn == 0.0:
         return 0
@@ -198,6 +224,7 @@ STREAMS: dict[int, tuple[Builder, float]] = {
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: (home_position, 0.5),
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (local_position_ned, 2.0),
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: (system_time, 0.5),
+    mavlink.MAVLINK_MSG_ID_FENCE_STATUS: (fence_status, 1.0),
 }
 """Streamed messages with their default rates, Hz (SET_MESSAGE_INTERVAL changes them)."""
 

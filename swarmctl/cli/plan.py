@@ -79,11 +79,12 @@ def generate(targets: int, seed: int, vehicles: int, name: str | None, out: Path
     """Write the paper's scenario: W targets in 12 km x 12 km, tasks uniform in [0, 80] GB."""
     from swarmctl.mission import Mission, parse_mission, to_yaml
     from swarmctl.planner.instances import paper_instance
+    from vehicles_sim.swarm import DEFAULT_HOME
 
     inst = paper_instance(targets, seed)
     mission = Mission.model_validate({
         "name": name or f"paper-w{targets}",
-        "origin": {"lat": 47.397742, "lon": 8.545594},
+        "origin": dict(zip(("lat", "lon", "alt_m"), DEFAULT_HOME, strict=True)),
         "altitude_m": 120.0,
         "speed_mps": 20.0,
         "swarm": {"vehicles": vehicles, "formation": "v", "spacing_m": 30.0},

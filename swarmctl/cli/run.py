@@ -159,10 +159,15 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="Run the DNN tasks over the zenoh bus at every target.")
 @click.option("--force", is_flag=True,
               help="Fly even when the preflight fails (recorded in report.json).")
+@click.option("--signing-key", type=click.Path(path_type=Path), default=None,
+              help="MAVLink 2 signing: the vehicles' key file (64 hex digits, chmod 600, as "
+              "`swarmctl sim --signing-key`). Everything sent is signed, everything unsigned "
+              "or wrongly signed is dropped; embedded vehicles get the key too.")
 def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
             gcs_port: int | None, route_file: Path | None, battery_wh: float | None,
             processes: bool, connect: str | None, bus_credentials: Path | None,
-            policy: str | None, policy_key: Path | None, dnn: bool, force: bool) -> None:
+            policy: str | None, policy_key: Path | None, dnn: bool, force: bool,
+            signing_key: Path | None) -> None:
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report.
 
     Before any vehicle arms, every one must answer and be at its home spot, on the ground,
@@ -175,9 +180,14 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     from swarmctl.mission import load_mission
     from swarmctl.plan_outputs import write_plan_outputs
     from swarmctl.planner.routes import plan
+    from vehicles_sim.signing import load_signing_key
 
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     mission = load_mission(file)
+    try:
+        key = load_signing_key(signing_key) if signing_key else None
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     t0 = time.perf_counter()
     route = _route(mission, route_file)
     planner_s = time.perf_counter() - t0
@@ -199,7 +209,8 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             raise UserError("--processes starts the vehicles, --attach flies running ones: "
                             "pick one")
         opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
-                          battery_wh=battery_wh, tlog=out / "flight.tlog", force=force)
+                          battery_wh=battery_wh, tlog=out / "flight.tlog", force=force,
+                          signing_key=key)
         with contextlib.ExitStack() as stack:
             stage = None
             if dnn and mission.bus.tasks_per_target:
@@ -213,7 +224,8 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
                     console.print(f"[yellow]not deciding with a learned policy[/]: "
                                   f"{escape(stage.not_learned)}", highlight=False)
             if processes:
-                opts = stack.enter_context(_vehicle_processes(mission, opts, stage))
+                opts = stack.enter_context(_vehicle_processes(mission, opts, stage,
+                                                              signing_key))
             record = asyncio.run(_fly(mission, route, opts, console, stage))
         report = write_outputs(out, record, speedup)
         _print_summary(console, mission.name, report, out)
@@ -247,6 +259,10 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
             f"{d['lost']} lost; wall latency mean "
             f"{'-' if wall is None else f'{wall * 1000:.0f} ms'}, modelled AoI mean "
             f"{'-' if aoi is None else f'{aoi * 1000:.1f} ms'}", highlight=False, markup=False)
+    if report["signing"]["signed"]:
+        console.print(f"MAVLink 2 signed; {report['signing']['dropped']} frames dropped "
+                      "(unsigned, signed with another key, or replayed)", highlight=False,
+                      markup=False)
     result = report["outcome"]
     colour = "green" if result["result"] == "success" else "red"
     console.print(f"[bold {colour}]{result['result'].replace('_', ' ')}[/] (exit code "
@@ -258,11 +274,13 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
 
 
 @contextlib.contextmanager
-def _vehicle_processes(mission: Any, opts: Any, dnn: Any) -> Iterator[Any]:
+def _vehicle_processes(mission: Any, opts: Any, dnn: Any,
+                       signing_key: Path | None) -> Iterator[Any]:
     """Start one process per vehicle on free ports; yield the options that attach to them."""
     from swarmctl.flight_run import PARKING_SPACING_M, RunOptions, free_udp_port_block
     from swarmctl.processes import FleetLayout, VehicleProcesses
     from vehicles_sim.bus.config import free_tcp_endpoint
+    from vehicles_sim.params import battery_params
 
     n = mission.swarm.vehicles
     base = opts.base_port or free_udp_port_block(n + 1, opts.host)
@@ -276,10 +294,13 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any) -> Iterator[Any]:
         model=mission.bus.model, input_size=mission.bus.input_size,
         policy_key=dnn.opts.policy_key if dnn else None,
         credentials=dnn.credentials.path if dnn and dnn.credentials else None,
-        params=(f"BATT_CAP_WH={opts.battery_wh}",) if opts.battery_wh else ())
+        signing_key=signing_key,
+        params=tuple(f"{k}={v:g}" for k, v in battery_params(opts.battery_wh).items())
+        if opts.battery_wh else ())
     with VehicleProcesses(layout):
         yield RunOptions(speedup=opts.speedup, attach=True, base_port=base, gcs_port=gcs,
-                         tlog=opts.tlog, host=opts.host)
+                         tlog=opts.tlog, host=opts.host, force=opts.force,
+                         signing_key=opts.signing_key)
 
 
 def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:

@@ -28,13 +28,16 @@ from swarmctl.errors import UserError
 @click.option("--position-rate", default=5.0, show_default=True,
               help="GLOBAL_POSITION_INT rate, Hz (SET_MESSAGE_INTERVAL can change it).")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
-              help="Vehicle parameter, repeatable (e.g. FS_GCS_TIMEOUT=5).")
+              help="Vehicle parameter, repeatable (ArduCopter names, e.g. FS_GCS_ENABLE=1).")
 @click.option("--signing-key", type=click.Path(path_type=Path), default=None,
               help="MAVLink 2 signing: a file with the 32-byte secret as 64 hex digits "
               "(chmod 600). The vehicles sign all they send and drop unsigned frames.")
+@click.option("--params-dir", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Parameter storage: vehicle N loads DIR/vehicleN.parm at start and "
+              "writes it on every change and on MAV_CMD_PREFLIGHT_STORAGE.")
 def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboard_port: int,
         gcs_port: int, listen_port: int, position_rate: float, params: tuple[str, ...],
-        signing_key: Path | None) -> None:
+        signing_key: Path | None, params_dir: Path | None) -> None:
     """Run N simulated vehicles in this process until Ctrl-C or SIGTERM."""
     from vehicles_sim import runner
     from vehicles_sim.swarm import Swarm
@@ -43,7 +46,8 @@ def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboar
         config = runner.swarm_config(
             vehicles=vehicles, speedup=speedup, home=home, spacing=spacing,
             offboard_port=offboard_port, gcs_port=gcs_port, listen_port=listen_port,
-            position_rate_hz=position_rate, params=params, signing_key=signing_key)
+            position_rate_hz=position_rate, params=params, signing_key=signing_key,
+            params_dir=params_dir)
         swarm = Swarm(config)
     except ValueError as exc:
         raise UserError(str(exc)) from None

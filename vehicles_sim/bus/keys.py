@@ -8,6 +8,7 @@ Layout (documented with the reasons in docs/bus.md):
     swarm/<run>/vehicle/<id>/alive      liveliness token of a vehicle process
     swarm/<run>/policy                  operator -> every vehicle: signed policy
     swarm/<run>/policy/ack/<id>         vehicle -> operator: the version it now runs
+    swarm/<run>/controller              liveliness token of the run's controller
 
 `<id>` is the vehicle's index (0 is the leader). The QoS table names zenoh's enum members
 as strings so this module imports no zenoh; `session.py` maps them.
@@ -105,6 +106,12 @@ def alive(run: str, vehicle: int) -> str:
 def alive_pattern(run: str) -> str:
     """Matches every vehicle's liveliness token of the run."""
     return f"{ROOT}/{check_run(run)}/vehicle/*/alive"
+
+
+def controller(run: str) -> str:
+    """The liveliness token of the run's controller: `swarmctl node` vehicles leave the run
+    when it goes (`vehicles_sim.bus.nodes`)."""
+    return f"{ROOT}/{check_run(run)}/controller"
 
 
 def policy(run: str) -> str:

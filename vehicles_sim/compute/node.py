@@ -56,6 +56,10 @@ ASSIGNMENT_WAIT_S = 120.0
 stages before it work through a target's tasks, but never past the leader's own task
 timeout (60 s), after which the task is re-planned under a new id."""
 MAX_ASSIGNMENTS_WAITING = 4096
+STOP_WAIT_S = 30.0
+"""How long `close` waits for the stage in progress (a second or two of torch). Stages still
+queued are dropped: a process must not exit while its worker runs torch, or the C++ runtime's
+exit-time destructors meet the running thread and abort it (exit 134)."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,7 @@ class ComputeNode:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._encoder = ShmTensorEncoder()
         self.records: list[StageRecord] = []
+        self._stopping = threading.Event()
         self._worker = threading.Thread(target=self._serve, name=f"compute-{vehicle}",
                                         daemon=True)
         self._worker.start()
@@ -140,6 +145,8 @@ class ComputeNode:
 
     def _serve(self) -> None:
         while (item := self._work.get()) is not None:
+            if self._stopping.is_set():
+                continue
             try:
                 self._run_stage(*item)
             except Exception:
@@ -168,10 +175,14 @@ class ComputeNode:
             TensorFrame(msg.task, stage + 1, str(stop), out, (*frame.trace, trace))))
 
     def close(self) -> None:
+        """Stop taking work, drop the queued stages, wait for the one in progress."""
         for sub in self._subs:
             sub.undeclare()
+        self._stopping.set()
         self._work.put(None)
-        self._worker.join(5)
+        self._worker.join(STOP_WAIT_S)
+        if self._worker.is_alive():
+            log.warning("vehicle %d: a stage still runs after %g s", self.vehicle, STOP_WAIT_S)
 
 
 class Submitter:
