@@ -264,17 +264,40 @@ def make_scorer(config: SetConfig) -> nn.Module:
     raise ValueError(f"unknown set actor {config.actor!r}: 'diffusion' or 'mlp'")
 
 
-class SetPolicy:
-    """A `Policy` for any swarm: decides `env.decision` with `decode_tokens` and the scorer."""
+TOKENS_SCORED = 128
+"""At most about this many of a step's moves go through the scorer at decision time: those the
+look-ahead's estimate 0 (`PRIOR_COLUMN`) ranks highest; the rest score -inf. A large swarm's
+first step has up to L x N open moves (650 at N = 32 on YOLOv5s), and the scorer's cost grows
+with them, while the move it picks was, on the tuning states, always among the estimate's best
+128 (docs/learning.md: same utility on 40 tuning states at N = 32 and 20 at N = 64)."""
 
-    def __init__(self, scorer: nn.Module, env: Any = None, name: str = "set") -> None:
+
+def kept_tokens(tokens: np.ndarray, keep: int) -> np.ndarray:
+    """Indices of the tokens whose estimate reaches the `keep`-th highest, ties all kept, so
+    which moves survive does not depend on the followers' order."""
+    key = tokens[:, PRIOR_COLUMN]
+    if len(key) <= keep:
+        return np.arange(len(key))
+    return np.nonzero(key >= np.partition(key, -keep)[-keep])[0]
+
+
+class SetPolicy:
+    """A `Policy` for any swarm: decides `env.decision` with `decode_tokens` and the scorer,
+    which scores only the `keep` most promising moves of each step (`kept_tokens`)."""
+
+    def __init__(self, scorer: nn.Module, env: Any = None, name: str = "set",
+                 keep: int = TOKENS_SCORED) -> None:
         self.scorer = scorer.eval()
         self.env = env
         self.name = name
+        self.keep = keep
 
     def score(self, tokens: np.ndarray) -> np.ndarray:
+        kept = kept_tokens(tokens, self.keep)
+        scores = np.full(len(tokens), -np.inf, np.float32)
         with torch.no_grad():
-            return self.scorer(torch.from_numpy(tokens)).numpy()
+            scores[kept] = self.scorer(torch.from_numpy(tokens[kept])).numpy()
+        return scores
 
     def choose(self, state: DecisionState) -> Assignment:
         return decode_tokens(state, self.score)
@@ -287,7 +310,7 @@ class SetPolicy:
 
     def bound(self, env: Any) -> SetPolicy:
         """The same weights deciding on `env` (what `swarmctl eval` builds per state)."""
-        return SetPolicy(self.scorer, env, self.name)
+        return SetPolicy(self.scorer, env, self.name, self.keep)
 
 
 def save_set_policy(directory: Path, scorer: nn.Module, config: SetConfig, algo: str,

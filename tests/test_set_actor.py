@@ -17,9 +17,11 @@ from policies.evaluate import state_seed
 from policies.oracle import solve
 from policies.set_actor import (
     ENTRY_FEATURES,
+    PRIOR_COLUMN,
     SetConfig,
     SetPolicy,
     decode_tokens,
+    kept_tokens,
     load_set_policy,
     make_scorer,
     save_set_policy,
@@ -162,3 +164,16 @@ def test_a_first_round_set_policy_is_refused_with_the_way_out(tmp_path: Path) ->
     (tmp_path / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="architecture 1.*train it again"):
         load_set_policy(tmp_path)
+
+
+def test_the_moves_kept_for_the_scorer_are_the_estimates_best_with_ties_kept() -> None:
+    tokens = np.zeros((6, ENTRY_FEATURES), np.float32)
+    tokens[:, PRIOR_COLUMN] = [-2.0, 0.0, -1.0, -1.0, -3.0, -0.5]
+    assert kept_tokens(tokens, 3).tolist() == [1, 2, 3, 5]  # the third best ties with the fourth
+    assert kept_tokens(tokens, 10).tolist() == list(range(6))
+    order = np.array([4, 2, 0, 5, 3, 1])  # the followers renumbered: the same moves survive
+    assert sorted(order[kept_tokens(tokens[order], 3)].tolist()) == [1, 2, 3, 5]
+    scores = untrained().bound(None).score(tokens)
+    fewer = SetPolicy(untrained().scorer, keep=2).score(tokens)
+    assert np.isfinite(scores).all()
+    assert np.isneginf(fewer[[0, 2, 3, 4]]).all() and np.isfinite(fewer[[1, 5]]).all()
