@@ -13,15 +13,28 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from swarmctl.errors import MissionFileError
 from swarmctl.geo import geodetic_to_enu
+from vehicles_sim.mission import DEFAULT_CAPACITY
 
-MAX_TARGETS = 5000
-"""More targets than any planner here can order in seconds: refused rather than hanging."""
+UPLOAD_EXTRA_ITEMS = 4
+"""Items each vehicle's upload holds beside one waypoint per target: the home slot, the
+takeoff, the DO_CHANGE_SPEED and the RTL (`vehicle_missions.upload_plan`)."""
+MAX_TARGETS = DEFAULT_CAPACITY - UPLOAD_EXTRA_ITEMS
+"""Every vehicle flies every target, and stores at most `DEFAULT_CAPACITY` mission items (the
+simulated vehicles' limit; ArduCopter on a Pixhawk holds about 700, PX4 500 in RAM or 2 000
+on an SD card): a longer mission is refused here, with the reason, not by every vehicle."""
 MAX_MISSION_BYTES = 1024 * 1024
-"""Largest mission file read: 5 000 targets take about 0.4 MB. Parsing is what costs: libyaml
+"""Largest mission file read: 1 000 targets take about 0.1 MB. Parsing is what costs: libyaml
 builds its node tree at about 3 s a MiB here, so a file of the old 8 MiB cap took 38 s to be
 refused for its target count."""
 MAX_RANGE_M = 100_000.0
@@ -153,7 +166,17 @@ class Mission(_Strict):
     swarm: Swarm
     planner: Planner = Planner()
     bus: Bus = Bus()
-    targets: Annotated[list[Target], Field(min_length=1, max_length=MAX_TARGETS)]
+    targets: Annotated[list[Target], Field(min_length=1)]
+
+    @field_validator("targets", mode="before")
+    @classmethod
+    def _fits_the_vehicles(cls, targets: object) -> object:
+        if isinstance(targets, list) and len(targets) > MAX_TARGETS:
+            raise ValueError(
+                f"{len(targets)} targets; at most {MAX_TARGETS}: every vehicle flies them all "
+                f"and stores at most {DEFAULT_CAPACITY} mission items, {UPLOAD_EXTRA_ITEMS} of "
+                f"them besides the waypoints (docs/mission-files.md)")
+        return targets
 
     @model_validator(mode="after")
     def _unique_ids(self) -> Mission:

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from swarmctl.geo import geodetic_to_enu
-from swarmctl.mission import load_mission
+from swarmctl.mission import MAX_TARGETS, UPLOAD_EXTRA_ITEMS, Mission, load_mission
 from swarmctl.mission_builder import build_missions, formation_offsets, hold_time_s
 from swarmctl.mission_items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -17,6 +17,8 @@ from swarmctl.mission_items import (
     item_at,
 )
 from swarmctl.planner.routes import plan
+from swarmctl.vehicle_missions import upload_plans
+from vehicles_sim.mission import DEFAULT_CAPACITY
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -63,3 +65,19 @@ def test_leader_and_followers() -> None:
             assert (e, n) == pytest.approx((stop.east_m + de, stop.north_m + dn), abs=0.02)
             assert it.param1 == hold_time_s(stop.hover_s)
     assert any(it.param1 > 0 for it in missions[0].items[1:-1])
+
+
+def test_the_largest_mission_the_schema_takes_is_the_largest_a_vehicle_stores() -> None:
+    """A W = 997 mission used to validate, then every vehicle refused it (NO_SPACE)."""
+    mission = load_mission(ROOT / "missions/demo.yaml")
+    body = mission.model_dump(exclude_none=True)
+    body["planner"] = {**body["planner"], "restarts": 1, "refine": False}
+    body["targets"] = [{"id": f"T{i}", "east_m": float(i), "north_m": 0.0, "task_gb": 0.1}
+                       for i in range(MAX_TARGETS)]
+    largest = Mission.model_validate(body)
+    route = plan(largest)
+    items = upload_plans(build_missions(route, largest), route, largest)[0].items
+    assert len(items) == MAX_TARGETS + UPLOAD_EXTRA_ITEMS == DEFAULT_CAPACITY
+    body["targets"].append({"id": "one-more", "east_m": 0.0, "north_m": 5.0, "task_gb": 0.1})
+    with pytest.raises(ValueError, match=f"stores at most {DEFAULT_CAPACITY} mission items"):
+        Mission.model_validate(body)
