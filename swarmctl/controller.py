@@ -104,6 +104,11 @@ class FlightRecord:
     reached: list[Reached] = field(default_factory=list)
     targets: list[TargetReached] = field(default_factory=list)
     start_sim_s: float | None = None
+    clock_offsets_s: dict[int, float] = field(default_factory=dict)
+    """sysid -> the leader's simulated clock minus this vehicle's, read when the swarm
+    starts: vehicles in processes of their own start their clocks apart (seconds of wall,
+    minutes of simulated time at a high speed-up), so times of different vehicles are
+    compared on the leader's clock."""
     wall_s: float = 0.0
     interrupted: bool = False
     dnn: dict[str, Any] | None = None
@@ -281,6 +286,7 @@ class Controller:
         """Arm and start every vehicle at once (one gather), so the formation leaves together."""
         ready = self.flying
         await self._hear_clocks(ready)
+        self.record.clock_offsets_s = self._clock_offsets(ready)
         for sysid in ready:
             self.record.states[sysid].started = True
         self._t0 = time.monotonic()
@@ -302,6 +308,17 @@ class Controller:
         while time.monotonic() < deadline and not all(
                 self.record.states[s].clock_known for s in sysids):
             await asyncio.sleep(0.01)
+
+    def _clock_offsets(self, sysids: list[int]) -> dict[int, float]:
+        """The leader's clock minus each vehicle's, both read at the same wall instant from
+        their least-delayed stamps (0 for a vehicle or leader whose clock is unknown)."""
+        wall = time.monotonic()
+        lead = self.record.states[self.record.leader].sim_now(wall)
+        offsets = {}
+        for sysid in sysids:
+            own = self.record.states[sysid].sim_now(wall)
+            offsets[sysid] = lead - own if lead is not None and own is not None else 0.0
+        return offsets
 
     async def _start_one(self, link: SwarmLink, sysid: int) -> None:
         """Start one vehicle; the leader's accepted start is time 0 of the report.

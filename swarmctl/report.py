@@ -59,7 +59,8 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
     stops = {s.id: s for s in record.route.stops}
     reached = {t.target_id: t for t in record.targets}
     leader = record.states[record.leader]
-    ends = [s.landed_s for s in record.states.values() if s.landed_s is not None]
+    ends = [s.landed_s + record.clock_offsets_s.get(sysid, 0.0)
+            for sysid, s in record.states.items() if s.landed_s is not None]
     planned = record.route.distance_m
     doc = {
         "schema": SCHEMA,

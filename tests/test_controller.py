@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import math
+import time
 
 import pytest
 from conftest import free_udp_port_block
@@ -47,18 +48,25 @@ targets:
 """)
 
 
-def start_swarms(mission, groups, speedup):
+def start_swarms(mission, groups, speedup, stagger_s=0.0):
     """One in-process Swarm per group (dicts of SwarmConfig fields with first_index and
-    vehicles); sysids no group covers never answer. Returns (base port, swarms)."""
+    vehicles), each on a clock of its own started `stagger_s` after the one before; sysids
+    no group covers never answer. Returns (base port, swarms)."""
     n = mission.swarm.vehicles
     base = free_udp_port_block(n + 1)
     o = mission.origin
-    return base, [Swarm(SwarmConfig(speedup=speedup, home=(o.lat, o.lon, o.alt_m),
-                                    offboard_base_port=base, gcs_port=base + n,
-                                    listen_base_port=0, **g)).start() for g in groups]
+    swarms = []
+    for i, g in enumerate(groups):
+        if i and stagger_s:
+            time.sleep(stagger_s)
+        swarms.append(Swarm(SwarmConfig(speedup=speedup, home=(o.lat, o.lon, o.alt_m),
+                                         offboard_base_port=base, gcs_port=base + n,
+                                         listen_base_port=0, **g)).start())
+    return base, swarms
 
 
-async def fly(mission, groups, speedup, hooks=(), tlog=None, killed=(), **config):
+async def fly(mission, groups, speedup, hooks=(), tlog=None, killed=(), stagger_s=0.0,
+              **config):
     """Fly `mission` over real UDP; return the route, record, report and the vehicles' truth.
 
     `hooks` are called with the swarms first, so a test can kill one mid-flight (and list
@@ -66,7 +74,7 @@ async def fly(mission, groups, speedup, hooks=(), tlog=None, killed=(), **config
     route = plan(mission)
     plans = upload_plans(build_missions(route, mission), route, mission)
     n = mission.swarm.vehicles
-    base, swarms = start_swarms(mission, groups, speedup)
+    base, swarms = start_swarms(mission, groups, speedup, stagger_s)
     cfg = ControllerConfig({i + 1: base + i for i in range(n)}, base + n, tlog=tlog,
                            **{"connect_timeout_s": 5.0, "flight_timeout_s": 60.0, **config})
     bound = [functools.partial(hook, swarms) for hook in hooks]
@@ -189,3 +197,19 @@ async def test_mission_completes_under_20_percent_loss_each_way() -> None:
     assert None not in reached and reached == sorted(reached)
     assert report["flown_over_planned"] == pytest.approx(1.0, abs=0.03)
     assert not math.isnan(report["duration_s"])
+
+
+async def test_vehicles_on_clocks_of_their_own_report_the_duration_of_one_clock() -> None:
+    """Under --processes every vehicle process starts its simulated clock on its own;
+    `duration_s` once read each vehicle's landing on its own clock against the leader's
+    start (3 912 s against 3 230 s in-process at N = 24, issue 15). The followers' clock
+    here starts 1 s of wall, 100 simulated s, before the leader's."""
+    mission = small_mission(3)
+    _, _, shared, _ = await fly(mission, [{"first_index": 0, "vehicles": 3}], speedup=100.0)
+    _, record, apart, _ = await fly(
+        mission, [{"first_index": 1, "vehicles": 2}, {"first_index": 0, "vehicles": 1}],
+        speedup=100.0, stagger_s=1.0)
+    assert {v["status"] for v in apart["vehicles"].values()} == {"completed"}
+    assert record.clock_offsets_s[2] == pytest.approx(-100.0, abs=30.0)
+    tick = 2 * SwarmConfig.tick_s * 100.0
+    assert apart["duration_s"] == pytest.approx(shared["duration_s"], abs=tick)
