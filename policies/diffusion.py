@@ -1,4 +1,4 @@
-"""The conditional diffusion model whose reverse process is GDM-MADDPG's actor (Eqs. 26-29).
+"""The conditional diffusion model whose reverse process is GDM-MADDPG's actor (Eqs. 27-31).
 
 Schedule: the variance-preserving (VP) beta schedule of a discretised VP-SDE, as Diffusion-QL
 (Wang et al., 2023) uses for few steps:
@@ -7,10 +7,10 @@ Its product alpha_bar_T = exp(-(beta_min + beta_max) / 2) does not depend on T, 
 (almost) pure noise whether T is 1 or 10; the linear DDPM schedule (1e-4 .. 0.02) is designed for
 T ~ 1000 and leaves x_T mostly signal when T = 5.
 
-Reverse step (Eqs. 27-28, with Sigma = beta_t I as the paper fixes it):
+Reverse step (Eqs. 27 and 30, with Sigma = beta_t I as the paper fixes it):
     x_{t-1} = (x_t - beta_t / sqrt(1 - alpha_bar_t) * eps_theta(x_t, g, t)) / sqrt(alpha_t)
               + sqrt(beta_t) * z,   z ~ N(0, I), and z = 0 on the last step (t = 1).
-The condition g is the agent's observation (Eq. 30). Everything is differentiable, so the critic's
+The condition g is the agent's observation (Eq. 32). Everything is differentiable, so the critic's
 gradient reaches eps_theta through all T steps. x_0 is not clipped: it is a vector of action
 scores (logits), not a bounded continuous action as in Diffusion-QL, and clipping would zero the
 gradient of every clipped entry.
@@ -163,7 +163,7 @@ class _Folded:
     `torch.addmm` (the views `F.linear` takes are slower to multiply by at a handful of
     rows), with the reverse step folded into the last layer: x_{t-1} = x_t / sqrt(alpha_t) +
     h W_t^T + b_t, where (W_t, b_t) is the last layer times -beta_t / (sqrt(1 - alpha_bar_t)
-    sqrt(alpha_t)) (Eq. 28 without z)."""
+    sqrt(alpha_t)) (Eq. 27's mean, Eq. 30, without z)."""
 
     cond_t: Tensor
     """(obs_dim, hidden): the first layer's weight on g, transposed."""
@@ -177,7 +177,7 @@ class _Folded:
 
 
 class Diffusion(nn.Module):
-    """A conditional DDPM over R^action_dim: reverse sampling (Eqs. 26-28) and Eq. 29's loss."""
+    """A conditional DDPM over R^action_dim: reverse sampling (Eqs. 27-30) and Eq. 31's loss."""
 
     def __init__(self, obs_dim: int, action_dim: int, steps: int = 5, hidden: int = 256):
         super().__init__()
@@ -265,7 +265,7 @@ class Diffusion(nn.Module):
         return chain
 
     def denoising_loss(self, x_0: Tensor, obs: Tensor) -> Tensor:
-        """Eq. 29: E ||eps - eps_theta(sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps, g, t)||^2."""
+        """Eq. 31: E ||eps - eps_theta(sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps, g, t)||^2."""
         batch = x_0.shape[0]
         k = torch.randint(0, self.steps, (batch,))
         eps = torch.randn_like(x_0)

@@ -74,15 +74,15 @@ class MADDPGConfig:
     """alpha: the actor maximises E_pi[Q] / std(Q) + alpha H(pi); keeps softmax(x_0) from
     saturating on a wrong action before the critic is right (its gradient would vanish)."""
     denoise_weight: float = 0.5
-    """Weight of Eq. 29's denoising loss on the batch's good actions (diffusion actor), and,
+    """Weight of Eq. 31's denoising loss on the batch's good actions (diffusion actor), and,
     with an expert, of the MLP actor's cross-entropy on the expert's actions."""
     denoise_quantile: float = 0.8
     """Without an expert: transitions whose reward is above this quantile of the batch count as
-    'good' for Eq. 29 (the paper's pure RL)."""
+    'good' for Eq. 31 (the paper's pure RL)."""
     expert: str = "none"
     """'none': pure RL (the paper's Algorithm 2). 'oracle': the paper's Section 8 suggestion,
     an expert from exhaustive search: the oracle's joint action is stored with every
-    transition and is the 'good action' of Eq. 29 (diffusion) or of a cross-entropy term
+    transition and is the 'good action' of Eq. 31 (diffusion) or of a cross-entropy term
     (MLP, so the comparison stays fair); the critic's -Q term is kept."""
     grad_clip: float = 10.0
     """Max gradient norm of actor and critic updates."""
@@ -96,7 +96,7 @@ class MADDPGConfig:
     steps cost the actor what 2 304 agent rows do)."""
     q_weight: float = 0.1
     """Pipeline decoder: weight of the critic's -Q term against the imitation of the expert's
-    steps (cross-entropy through the actor, plus Eq. 29 for the diffusion actor)."""
+    steps (cross-entropy through the actor, plus Eq. 31 for the diffusion actor)."""
     relabel: float = 1.0
     """Pipeline decoder: share of each update's expert steps seen in a swarm with its
     followers renumbered at random (`policies.relabel`): exact extra data at no oracle cost.
@@ -224,7 +224,7 @@ class MADDPG:
     def _independent_actor_step(self, obs: Tensor, actions: Tensor, agent: Tensor,
                                 reward: Tensor, q_all: Tensor, batch: Batch
                                 ) -> tuple[Tensor, Tensor]:
-        """Algorithm 2's actor step for agent n: ascend E_{softmax(x_0)} Q_n, plus Eq. 29."""
+        """Algorithm 2's actor step for agent n: ascend E_{softmax(x_0)} Q_n, plus Eq. 31."""
         cfg = self.config
         rows = torch.arange(obs.shape[0])
         actor_obs = with_agent_ids(obs)[rows, agent]
@@ -244,7 +244,7 @@ class MADDPG:
     def _pipeline_actor_step(self, steps: StepBatch | None) -> tuple[Tensor, Tensor]:
         """The pipeline actor on expert steps: cross-entropy of the expert's move over the
         masked (v, b) grid, through the whole reverse chain for the diffusion actor, plus
-        Eq. 29 on the move as x_0 (+1 at the move, -1 elsewhere), minus q_weight times the
+        Eq. 31 on the move as x_0 (+1 at the move, -1 elsewhere), minus q_weight times the
         holder's E_{b ~ pi} Q_holder(O, a_-holder, b), pi being the grid's marginal over b."""
         cfg = self.config
         if steps is None:
@@ -277,11 +277,11 @@ class MADDPG:
 
     def _denoise_loss(self, actor_obs: Tensor, actions: Tensor, rewards: Tensor,
                       batch: Batch) -> Tensor:
-        """The imitation term: Eq. 29 on good actions, x_0 = 2 one_hot(a) - 1.
+        """The imitation term: Eq. 31 on good actions, x_0 = 2 one_hot(a) - 1.
 
         Pure RL: good = the batch's actions with a reward above a quantile (diffusion only).
         Expert: good = the expert's action of every agent in every labelled transition; the
-        MLP actor gets the cross-entropy of its scores on it instead (no Eq. 29 to apply).
+        MLP actor gets the cross-entropy of its scores on it instead (no Eq. 31 to apply).
         """
         cfg = self.config
         if cfg.denoise_weight <= 0:

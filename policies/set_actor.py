@@ -13,7 +13,7 @@ policy is equivariant to the order of the followers and runs at any N and L; the
 arg-max over the step's tokens.
 
 The scorer is either an MLP or, as the paper's GDM actor, a conditional DDPM whose x_0 is the
-token's score: T reverse steps (Eqs. 26-28) from x_T = 0 at decision time, conditioned on
+token's score: T reverse steps (Eqs. 27-30) from x_T = 0 at decision time, conditioned on
 the token. Training is in `policies.set_train`.
 """
 
@@ -198,9 +198,9 @@ class TokenMLP(_Scorer):
 
 class TokenDiffusion(_Scorer):
     """A conditional DDPM over one token's score correction: eps_theta(x_t, token, t), the VP
-    schedule of `policies.diffusion`, and its reverse chain from x_T = 0 (Eq. 28 without z)
-    as the correction added to the prior. The token's share of the first layer is computed
-    once per chain, not once per step."""
+    schedule of `policies.diffusion`, and its reverse chain from x_T = 0 (Eq. 27's mean,
+    Eq. 30, without z) as the correction added to the prior. The token's share of the first
+    layer is computed once per chain, not once per step."""
 
     def __init__(self, hidden: int, steps: int) -> None:
         super().__init__(hidden)
@@ -246,7 +246,7 @@ class TokenDiffusion(_Scorer):
         return self.prior(tokens) + x
 
     def denoising_loss(self, x_0: Tensor, tokens: Tensor, valid: Tensor) -> Tensor:
-        """Eq. 29 on every `valid` token: x_0 = +1 for the teacher's move, -1 for the
+        """Eq. 31 on every `valid` token: x_0 = +1 for the teacher's move, -1 for the
         others."""
         k = torch.randint(0, self.steps, x_0.shape)
         noise = torch.randn_like(x_0)

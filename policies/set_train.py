@@ -6,7 +6,7 @@ beam search, run to a fixed width, beyond it. Each training decision is a state 
 the environment at a drawn N and model; the teacher's pipeline is walked step by step as the
 decoder would build it, and every step gives the open moves' tokens and the teacher's move.
 The scorer learns the teacher's move by cross-entropy over each step's moves (through the
-whole reverse chain for the diffusion actor, plus Eq. 29's denoising loss on x_0 = +1 for the
+whole reverse chain for the diffusion actor, plus Eq. 31's denoising loss on x_0 = +1 for the
 teacher's move and -1 for the rest). States are drawn with seeds of their own
 (`train_seed`), apart from the evaluation's (`policies.evaluate.state_seed`).
 """

@@ -1,7 +1,7 @@
 """End-to-end flights through real UDP MAVLink: the controller, MAVSDK and simulated vehicles.
 
 Each test flies a small mission at a high speed-up and checks what the report says against
-the plan, the vehicle model's own truth, and Eq. 6.
+the plan, the vehicle model's own truth, and Eq. 17.
 """
 
 from __future__ import annotations

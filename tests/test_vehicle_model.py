@@ -1,4 +1,4 @@
-"""The vehicle model as pure functions: kinematics, energy (Eq. 6), missions, failsafes."""
+"""The vehicle model as pure functions: kinematics, energy (Eq. 17), missions, failsafes."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
-"""Propulsion energy (the paper's Eq. 6) and the battery it drains.
+"""Propulsion energy (the paper's Eq. 17) and the battery it drains.
 
 Power is `policies.system_model.propulsion_power` of the horizontal speed. Climbing and
 descending are charged at that same power (hover power when the motion is purely vertical):
-Eq. 6 is a level-flight model and the paper adds no climb term, so neither do we; the work
+Eq. 17 is a level-flight model and the paper adds no climb term, so neither do we; the work
 against gravity of a 10 m climb of a 2 kg copter (about 0.05 Wh) is small beside the hover
 energy spent during it at 2.5 m/s (about 0.19 Wh). A landed or disarmed vehicle draws nothing.
 """
@@ -22,7 +22,7 @@ MEAN_PACK_V = CELLS * (FULL_CELL_V + EMPTY_CELL_V) / 2
 
 
 def flight_power(horizontal_speed_mps: float, rotor: RotorcraftParams) -> float:
-    """Power drawn in the air, W: Eq. 6 of the horizontal speed (hover power at 0)."""
+    """Power drawn in the air, W: Eq. 17 of the horizontal speed (hover power at 0)."""
     return propulsion_power(horizontal_speed_mps, rotor)
 
 

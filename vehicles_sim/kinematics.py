@@ -2,7 +2,7 @@
 
 Motion toward a target is piecewise constant in velocity, so `move_toward` is exact for any
 time step: the simulator can take one step per telemetry tick at any speed-up and still stop
-on the acceptance sphere, and the energy integral of Eq. 6 over the step is exact.
+on the acceptance sphere, and the energy integral of Eq. 17 over the step is exact.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The agents' observation (Eq. 30 of the paper, Eq. 32 in docs/system-model.md), scaled to O(1).
+"""The agents' observation (the paper's Eq. 32), scaled to O(1).
 
 One function builds it from the swarm's state, so the environment and the live swarm
 (`swarmctl.dnn_tasks`) cannot drift apart. The paper's observation holds the task (l_t,
@@ -9,7 +9,7 @@ policy of the observation can in principle match it:
 - per UAV queue backlog (t_await, Eq. 9), over 200 ms and over this task's tau_t (C7 compares
   it with tau_t);
 - per UAV return energy e^rendez over the battery (C5: energy left must cover it);
-- per UAV transmission power over Table II's maximum (e_trans, Eq. 16);
+- per UAV transmission power over Table II's maximum (e_trans, Eq. 15);
 - per UAV time to compute the whole task, cycles / f_n, over tau_t (t_comp, Eq. 11, and C7);
 - per UAV the share of the task's cycles it can compute before tau_t, (tau_t - backlog) /
   (cycles / f_n), and the share of the task's memory that fits, free memory / memory of all

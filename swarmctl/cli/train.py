@@ -78,7 +78,7 @@ def model_option(text: str) -> tuple[str, int]:
               show_default=True, help="T, denoising steps of the diffusion actor.")
 @click.option("--expert", type=click.Choice(["none", "oracle"]), default="oracle",
               show_default=True,
-              help="none: the paper's pure RL; oracle: the oracle's actions as Eq. 29's good "
+              help="none: the paper's pure RL; oracle: the oracle's actions as Eq. 31's good "
                    "actions (Section 8's expert data set), the critic's -Q kept.")
 @click.option("--decoder", type=click.Choice(["pipeline", "independent"]), default=None,
               help="pipeline: the agents decide in pipeline order with the system model's "
