@@ -40,9 +40,7 @@ class DiffusionActor(nn.Module):
     In training mode the chain samples (x_T ~ N(0, I), noise at every step), which also
     explores. In eval mode (`ActorPolicy`: evaluation and the live swarm) it runs noise-free
     from the prior's mean, the deterministic counterpart, as one takes a Gaussian policy's mean
-    rather than a sample when deploying it. Measured on the third round's pipeline policy, 200
-    held-out states: 94.6 % of the oracle's utility noise-free, 90.6-93.4 % over three noise
-    seeds.
+    rather than a sample when deploying it, and scores better so (docs/learning.md).
     """
 
     def __init__(self, obs_dim: int, n_actions: int, hidden: int = 256, steps: int = 5):

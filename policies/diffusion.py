@@ -215,11 +215,10 @@ class Diffusion(nn.Module):
         (`_Folded`): the product of x_T = 0 is skipped, the additions are fused into the
         products, and every product is by a contiguous copy of its weight. On the CPU a
         decision's chain is a few dozen operations on a handful of rows, so their count and
-        their launch cost are its cost: 30 operations instead of 48 at T = 5, and 0.31-0.35
-        against 0.55-0.62 ms for the chain from an explicit zero, in one process (0.39-0.43 ms
-        with the same fold on the weight views). The same function as `sample` from an explicit
-        zero x_T up to float32 rounding (the sums run in another order); used by decisions
-        only, never in training."""
+        their launch cost are its cost: 30 operations instead of 48 at T = 5 (timings in
+        docs/learning.md). The same function as `sample` from an explicit zero x_T up to
+        float32 rounding (the sums run in another order); used by decisions only, never in
+        training."""
         fold = self._chain().folded
         conds = torch.mm(obs, fold.cond_t) + fold.step_bias  # every step's in one operation
         x: Tensor | None = None
@@ -241,9 +240,9 @@ class Diffusion(nn.Module):
         Kept between calls only where nothing can change it, out of training and without
         autograd (a decision): the key holds each input tensor's version counter, which every
         in-place write bumps (an optimiser step, `load_state_dict`), so a cached chain is never
-        stale. A decision's chain then runs T predictions and nothing else: 0.38 against 0.52 ms
-        at T = 5 and B = 9, measured alternating in one process. The layers' weight views are
-        kept too, and `_noise_free`'s folded last layers are derived from them once."""
+        stale. A decision's chain then runs T predictions and nothing else. The layers' weight
+        views are kept too, and `_noise_free`'s folded last layers are derived from them
+        once."""
         tensors = (*self.eps_net.chain_tensors(), self.betas, self.alphas, self.alpha_bars)
         key = tuple((x.data_ptr(), x._version) for x in tensors)
         cacheable = not (self.training or torch.is_grad_enabled())

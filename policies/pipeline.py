@@ -128,9 +128,9 @@ class _Stages:
     can start from (a follower any, the leader only 0), then the first step's moves
     (leader, 0, b, v) for every (b, v).
 
-    Stage terms are elementwise, so each entry is the same float a call of its own gives.
-    One call instead of two, over the (v, b, c) that can be stages at all, cost 0.27-0.30
-    against 0.42-0.43 ms on a slow host."""
+    Stage terms are elementwise, so each entry is the same float a call of its own gives;
+    one call over the (v, b, c) that can be stages at all is the cheaper form
+    (docs/learning.md)."""
 
     u: np.ndarray
     a: np.ndarray
