@@ -4,7 +4,8 @@ The leader's decision maker runs in the `swarmctl run` process (the leader's onb
 computer): its peer session is the hub every vehicle links to (or it is a client of a
 router), it holds the leader's `PolicySlot` and answers pushes for vehicle 0. In-process
 runs add the vehicles' compute nodes here (`InProcessFleet`); with `--processes` they are
-the vehicle processes. `bus.json` in the output directory tells `swarmctl policy` where the
+the vehicle processes, with `--nodes` the `swarmctl node` vehicles found on the router
+(`swarmctl.nodes`). `bus.json` in the output directory tells `swarmctl policy` where the
 run is.
 """
 
@@ -23,6 +24,7 @@ from swarmctl.dnn_stage import DnnStage, Notify
 from swarmctl.dnn_tasks import TaskStream
 from swarmctl.errors import UserError
 from swarmctl.mission import Mission
+from swarmctl.nodes import NodesRequest
 from swarmctl.route import Route
 
 DEFAULT_POLICY = "auto"
@@ -128,6 +130,18 @@ def shipped_swarms() -> str:
     return "shipped: " + ", ".join(f"N={n} {m}@{s}" for n, m, s in swarms)
 
 
+def open_bus(config: dict[str, Any], endpoint: str) -> Any:
+    """The run's zenoh session; a UserError when the router cannot be reached or refuses."""
+    import zenoh
+
+    from vehicles_sim.bus.session import open_session
+
+    try:
+        return open_session(config)
+    except zenoh.ZError as exc:
+        raise UserError(f"cannot join the zenoh bus at {endpoint}: {exc}") from None
+
+
 @dataclass(frozen=True)
 class BusOptions:
     connect: str | None = None
@@ -138,6 +152,8 @@ class BusOptions:
     credentials: Path | None = None
     """With `connect`: the router's bus credentials (`swarmctl router --credentials`). In
     peer mode every run draws its own (`vehicles_sim.bus.auth`)."""
+    nodes: NodesRequest | None = None
+    """Fly the `swarmctl node` vehicles on the router (`--nodes`): no compute node here."""
 
 
 class DnnRun:
@@ -154,12 +170,23 @@ class DnnRun:
         """Why the run decides without a learned policy, once entered (None: it uses one)."""
         self.credentials: Any = None
         """The run's `BusCredentials` (None: a router run without them, unauthenticated)."""
+        self.nodes: Any = None
+        """The `swarmctl node` vehicles flown (`swarmctl.nodes.JoinedNodes`), with --nodes."""
 
     def __enter__(self) -> DnnRun:
+        try:
+            self._open()
+        except BaseException:  # a refusal half-way (a policy, the nodes) closes what opened
+            self._stack.close()
+            raise
+        return self
+
+    def _open(self) -> None:
+        from swarmctl.nodes import JoinedNodes, refuse_if_announced
         from vehicles_sim.bus.auth import BusCredentials
         from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
+        from vehicles_sim.bus.nodes import DnnJoin
         from vehicles_sim.bus.policy_msg import PolicySlot, load_key
-        from vehicles_sim.bus.session import open_session
         from vehicles_sim.compute.actor_weights import policy_from_weights
         from vehicles_sim.compute.fleet import InProcessFleet
         from vehicles_sim.compute.policy_agent import PolicyAgent
@@ -180,8 +207,14 @@ class DnnRun:
             raise UserError(str(exc)) from None
         spec = DnnSpec(run_name(m), m.swarm.vehicles, m.bus.model, m.bus.input_size)
         self.spec, self.key = spec, key
-        session = open_session(config)
+        session = open_bus(config, self.hub)
         self._stack.callback(session.close)
+        if o.nodes is not None:  # before the policy loads: a missing vehicle fails fast
+            self.nodes = self._stack.enter_context(JoinedNodes(
+                session, spec.run, m.swarm.vehicles, o.nodes,
+                DnnJoin(model=spec.model, input_size=spec.input_size)))
+        elif not o.processes and o.connect is not None:
+            refuse_if_announced(session, range(m.swarm.vehicles))
         stream = TaskStream(self.route, m.swarm.vehicles, m.speed_mps, spec.model,
                             spec.input_size)
         choice = make_policy(o.policy, stream.env)
@@ -190,7 +223,7 @@ class DnnRun:
         agent = PolicyAgent(session, spec.run, 0, slot, key, *spec.shapes,
                             build=functools.partial(policy_from_weights, env=stream.env))
         self._stack.callback(agent.close)
-        if not o.processes:
+        if o.nodes is None and not o.processes:
             fleet = InProcessFleet(spec, range(m.swarm.vehicles), self.hub, key,
                                    router=o.connect is not None, auth=self.credentials)
             self._stack.callback(fleet.close)
@@ -201,7 +234,6 @@ class DnnRun:
         self._stack.callback(stage.close)  # before the fleet: its tokens' goodbyes are no news
         self.stage = stage
         self._write_bus_file()
-        return self
 
     def _write_bus_file(self) -> None:
         try:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import queue
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 import torch
@@ -58,6 +60,45 @@ def test_frame_that_arrives_before_its_assignment_waits_for_it(yolo) -> None:
     finally:
         node.close()
         session.close()
+
+
+class _SlowModel:
+    """A stage that takes 0.2 s, counting the stages run."""
+
+    def __init__(self) -> None:
+        self.started = threading.Event()
+        self.runs = 0
+
+    def run(self, start: int, stop: int, state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        self.started.set()
+        time.sleep(0.2)
+        self.runs += 1
+        return {"x": torch.zeros(1)}
+
+
+def test_close_drops_the_queued_stages_and_waits_for_the_running_one() -> None:
+    """A process must not exit while its worker runs torch: the exit-time C++ destructors
+    meet the running thread and abort the process (exit 134). Close used to wait 5 s for a
+    worker whose stop came behind every queued stage, then let the process exit anyway."""
+    session = open_session(peer_config(free_tcp_endpoint()))
+    model = _SlowModel()
+    node = ComputeNode(session, RUN, 1, {"yolov5s": model})  # type: ignore[dict-item]
+    _got, _sub = _results(session)
+    try:
+        for i in range(40):  # 8 s of queued work
+            session.put(keys.assign(RUN, 1), encode_assignment(_task(f"q{i}", (1,), (25,))))
+            session.put(keys.tensor(RUN, 1), encode_tensors(
+                TensorFrame(f"q{i}", 0, "0", {"input": torch.zeros(1)})))
+        assert model.started.wait(10)
+    finally:
+        began = time.monotonic()
+        node.close()
+        closing_s = time.monotonic() - began
+    ran = model.runs
+    time.sleep(0.5)
+    session.close()
+    assert closing_s < 2.0
+    assert model.runs == ran < 40  # nothing ran after close returned
 
 
 @pytest.mark.slow

@@ -106,12 +106,12 @@ class NodeHost:
                 session = open_session(client_config(c.router, auth=c.credentials))
                 self._vehicles[index] = _Vehicle(index, swarm, session)
         self._control.start()
-        for v in self._vehicles.values():
-            self._announce(v)
+        for v in self._vehicles.values():  # the join key is served before it is announced
             self._queryables.append(v.session.declare_queryable(
                 nodes.join_key(v.index), LoggedCallback(
                     lambda query, v=v: self._events.put(("join", v, query)),
                     nodes.join_key(v.index))))
+            self._announce(v)
 
     def announcement(self, v: _Vehicle) -> nodes.Announcement:
         vehicle = v.swarm.vehicles[v.index - v.swarm.config.first_index]
@@ -142,16 +142,22 @@ class NodeHost:
                 log.exception("node: %s failed", event[0])
 
     def _answer(self, v: _Vehicle, query: zenoh.Query) -> None:
-        try:
-            request = nodes.decode_join_request(query.payload.to_bytes() if query.payload
-                                                else b"")
-            error = self._join(v, request)
-        except nodes.NodeProtocolError as exc:
-            error = str(exc)
-        if error is not None:
-            log.warning("vehicle %d: join refused: %s", v.index, error)
-        query.reply(nodes.join_key(v.index), nodes.encode_message(
-            nodes.JoinReply(ok=error is None, error=error)))
+        """Join v to the query's run and say so, or why not; leaving `with query` ends the
+        query at once (the run waits for that), not when the object is collected."""
+        with query:
+            try:
+                request = nodes.decode_join_request(query.payload.to_bytes() if query.payload
+                                                    else b"")
+                error = self._join(v, request)
+            except nodes.NodeProtocolError as exc:
+                error = str(exc)
+            except Exception as exc:  # the run is told too, not left waiting for a reply
+                log.exception("vehicle %d: join failed", v.index)
+                error = f"vehicle {v.index} could not join: {exc}"
+            if error is not None:
+                log.warning("vehicle %d: join refused: %s", v.index, error)
+            query.reply(nodes.join_key(v.index), nodes.encode_message(
+                nodes.JoinReply(ok=error is None, error=error)))
 
     def _join(self, v: _Vehicle, request: nodes.JoinRequest) -> str | None:
         """Serve `request`'s run; the reason when v cannot."""
@@ -228,6 +234,8 @@ class NodeHost:
             watch.undeclare()
         for queryable in self._queryables:
             queryable.undeclare()
+        while not self._events.empty():  # joins that came too late, dropped while the bus is up
+            self._events.get_nowait()
         for v in self._vehicles.values():
             if v.token is not None:
                 v.token.undeclare()

@@ -142,6 +142,16 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="Battery of the embedded vehicles, Wh (default: the vehicles' 100 Wh).")
 @click.option("--processes", is_flag=True,
               help="One OS process per vehicle (MAVLink endpoint + compute node).")
+@click.option("--nodes", is_flag=True,
+              help="Fly the vehicles that `swarmctl node` processes announce on the --connect "
+              "router instead of starting any; every DNN stage runs on them (docs/deploy.md).")
+@click.option("--nodes-timeout", type=click.FloatRange(0.1, 3600.0), default=30.0,
+              show_default=True, metavar="S",
+              help="With --nodes: how long to wait for the mission's vehicles to announce "
+              "themselves.")
+@click.option("--mavlink-host", default="127.0.0.1", show_default=True,
+              help="Address this controller's MAVLink ports listen on (embedded vehicles "
+              "too); with --nodes the vehicles are told to send there, so they must reach it.")
 @click.option("--connect", default=None, metavar="tcp/HOST:PORT",
               help="Join this zenoh router instead of peer mode on loopback (overrides the "
               "mission's bus.connect).")
@@ -165,9 +175,9 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               "or wrongly signed is dropped; embedded vehicles get the key too.")
 def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
             gcs_port: int | None, route_file: Path | None, battery_wh: float | None,
-            processes: bool, connect: str | None, bus_credentials: Path | None,
-            policy: str | None, policy_key: Path | None, dnn: bool, force: bool,
-            signing_key: Path | None) -> None:
+            processes: bool, nodes: bool, nodes_timeout: float, mavlink_host: str,
+            connect: str | None, bus_credentials: Path | None, policy: str | None,
+            policy_key: Path | None, dnn: bool, force: bool, signing_key: Path | None) -> None:
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report.
 
     Before any vehicle arms, every one must answer and be at its home spot, on the ground,
@@ -198,7 +208,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
     try:
         try:
-            energy = flight_energy(route, mission, battery_wh if not attach else None)
+            energy = flight_energy(route, mission, battery_wh if not (attach or nodes) else None)
             write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s, energy)
         except OSError as exc:
             raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
@@ -208,21 +218,38 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         if processes and attach:
             raise UserError("--processes starts the vehicles, --attach flies running ones: "
                             "pick one")
+        router = connect or mission.bus.connect
+        if nodes and (processes or attach or router is None):
+            raise UserError("--nodes flies the vehicles `swarmctl node` announces on a zenoh "
+                            "router: give --connect tcp/HOST:PORT, and neither --processes "
+                            "nor --attach")
         opts = RunOptions(speedup=speedup, attach=attach, base_port=base_port, gcs_port=gcs_port,
-                          battery_wh=battery_wh, tlog=out / "flight.tlog", force=force,
-                          signing_key=key)
+                          battery_wh=battery_wh, tlog=out / "flight.tlog", host=mavlink_host,
+                          force=force, signing_key=key)
+        request = None
+        if nodes:
+            opts, request = _nodes_request(mission, opts, nodes_timeout)
         with contextlib.ExitStack() as stack:
             stage = None
             if dnn and mission.bus.tasks_per_target:
                 from swarmctl.dnn_run import DEFAULT_POLICY, BusOptions, DnnRun
 
-                bus = BusOptions(connect=connect or mission.bus.connect,
-                                 policy=policy or DEFAULT_POLICY, policy_key=policy_key,
-                                 processes=processes, credentials=bus_credentials)
+                bus = BusOptions(connect=router, policy=policy or DEFAULT_POLICY,
+                                 policy_key=policy_key, processes=processes,
+                                 credentials=bus_credentials, nodes=request)
                 stage = stack.enter_context(DnnRun(mission, route, bus, out))
                 if stage.not_learned:
                     console.print(f"[yellow]not deciding with a learned policy[/]: "
                                   f"{escape(stage.not_learned)}", highlight=False)
+            joined = stage.nodes if stage is not None else None
+            if request is not None and joined is None:
+                from swarmctl.nodes import nodes_without_dnn
+
+                assert router is not None
+                joined = stack.enter_context(nodes_without_dnn(mission, router,
+                                                               bus_credentials, request))
+            for line in joined.describe() if joined is not None else ():
+                console.print(line, highlight=False, markup=False)
             if processes:
                 opts = stack.enter_context(_vehicle_processes(mission, opts, stage,
                                                               signing_key))
@@ -271,6 +298,24 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
     console.print(f"wrote {out}/: report.json, flight.tlog, flight.png and the plan "
                   "(plan.json, route.png, mission.plan, mission.waypoints)", highlight=False,
                   markup=False)
+
+
+def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]:
+    """`--nodes`: the controller listens as `--attach` does, on free ports unless pinned,
+    and the join tells every vehicle where (`swarmctl.nodes`)."""
+    from dataclasses import replace
+
+    from swarmctl.flight_run import free_udp_port_block
+    from swarmctl.nodes import NodesRequest
+
+    if opts.host in ("0.0.0.0", "::", ""):
+        raise UserError(f"--mavlink-host {opts.host!r}: with --nodes, name the address the "
+                        "vehicles send to (this host's address on their network)")
+    n = mission.swarm.vehicles
+    base = opts.base_port or free_udp_port_block(n + 1, opts.host)
+    gcs = opts.gcs_port or (free_udp_port_block(1, opts.host) if opts.base_port else base + n)
+    return (replace(opts, attach=True, base_port=base, gcs_port=gcs),
+            NodesRequest(timeout_s, opts.speedup, opts.host, base, gcs))
 
 
 @contextlib.contextmanager
