@@ -96,6 +96,8 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
         view = LiveView(controller.record, console)
         view.__enter__()
         controller.notify = view.line
+        if dnn is not None:  # the stage's own lines (a vehicle left, a task lost) too
+            dnn.stage.notify = view.line
         views.append(view)
 
     refresher = loop.create_task(refresh())
