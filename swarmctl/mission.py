@@ -74,7 +74,7 @@ class Swarm(_Strict):
     """Distance between neighbouring vehicles in the formation."""
 
 
-PlannerMethod = Literal["randomized-greedy", "greedy", "reference"]
+PlannerMethod = Literal["randomized-greedy", "greedy", "reference", "best"]
 
 
 class Planner(_Strict):
@@ -90,9 +90,9 @@ class Planner(_Strict):
     restarts: Annotated[int, Field(ge=1, le=100000)] = 64
     seed: Annotated[int, Field(ge=0)] = 1
     refine: bool = True
-    """Apply 2-opt/Or-opt on F after the randomized greedy construction."""
+    """Apply iterated local search on F after the randomized greedy construction."""
     time_limit_s: Annotated[float, Field(ge=0.01, le=3600)] = 2.0
-    """Wall-clock budget of the reference solver."""
+    """Wall-clock budget of `best` and of the reference solver."""
 
     @property
     def processing_rate_bytes_per_s(self) -> float:

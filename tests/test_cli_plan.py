@@ -71,14 +71,40 @@ def test_generate_reproduces_the_shipped_paper_missions(tmp_path: Path, w: int) 
 
 
 def test_bench_planner_json(capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 18: every method against LKH-3 on the same instances, mean and worst instance."""
     assert main(["bench", "planner", "--sizes", "8", "--instances", "2", "--reference-s",
-                 "0.05", "--json"]) == 0
+                 "0.05", "--lkh-runs", "2", "--seed0", "40", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [r["targets"] for r in rows] == [8]
     row = rows[0]
-    assert set(row["cost"]) == {"greedy", "alg1", "alg1+2opt", "reference"}
+    names = {"greedy", "alg1", "alg1+ils", "best", "reference", "lkh-3"}
+    for key in ("cost", "gap_cost_pct", "worst_gap_cost_pct", "worst_seed", "ms_per_plan",
+                "cpu_ms_per_plan", "time_vs_lkh", "reduction_pct", "gap_distance_pct"):
+        assert set(row[key]) == names, key
+    assert row["seeds"] == [40, 41] and row["lkh_runs"] == 2 and row["reference_s"] == 0.05
     assert row["reduction_pct"]["greedy"] == 0.0
-    assert row["cost"]["alg1+2opt"] <= row["cost"]["alg1"]
+    assert row["gap_cost_pct"]["lkh-3"] == 0.0 and row["time_vs_lkh"]["lkh-3"] == 1.0
+    assert row["cost"]["alg1+ils"] <= row["cost"]["alg1"]
+    for m in names:
+        assert row["worst_gap_cost_pct"][m] >= row["gap_cost_pct"][m] - 1e-9
+        assert row["worst_seed"][m] in row["seeds"]
+
+
+def test_plan_with_method_best_from_the_mission_file(tmp_path: Path) -> None:
+    """Issue 18: `method: best` in the planner section; the plan says which method made it."""
+    text = (ROOT / "missions" / "paper-w20.yaml").read_text()
+    assert 'method: "randomized-greedy"' in text and "time_limit_s: 2.0" in text
+    mission = tmp_path / "best.yaml"
+    mission.write_text(text.replace('method: "randomized-greedy"', "method: best")
+                       .replace("time_limit_s: 2.0", "time_limit_s: 0.3"))
+    assert load_mission(mission).planner.method == "best"
+    assert main(["plan", str(mission), "--out", str(tmp_path / "out")]) == 0
+    doc = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert doc["method"] == "best"
+    assert main(["plan", str(ROOT / "missions" / "paper-w20.yaml"), "--out",
+                 str(tmp_path / "default")]) == 0
+    default = json.loads((tmp_path / "default" / "plan.json").read_text())
+    assert default["method"] == "randomized-greedy" and doc["cost"] <= default["cost"] + 1e-6
 
 
 def test_bench_planner_bad_sizes() -> None:

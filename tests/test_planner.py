@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import random
+import time
 
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from swarmctl.planner import Problem, Settings, first_target, fitness, randomize
 from swarmctl.planner.construct import nearest_neighbour
 from swarmctl.planner.fitness import leg_terms, tour_cost
 from swarmctl.planner.instances import paper_instance
+from swarmctl.planner.lkh import lkh_tour
 from swarmctl.planner.refine import _Tour
 
 
@@ -96,6 +99,42 @@ def test_two_opt_and_or_opt_deltas_match_recomputed_f() -> None:
         assert delta == pytest.approx(tour.cost - before)
 
 
+def test_or3opt_and_kick_by_hand() -> None:
+    # Three targets due east at 100, 200, 300 m, no tasks, nu = 10: every leg costs
+    # 0.5 * D + 0.5 * D / 10 = 0.55 * D. [3, 1, 2] flies 300 + 200 + 100 + 200 = 800 m: F = 440.
+    # Or-3opt moving segment [3] behind [1, 2] gives [1, 2, 3]: 600 m, F = 330.
+    p = Problem(tuple("abc"), np.array([[100.0, 0], [200.0, 0], [300.0, 0]]), np.zeros(3),
+                0.5, 0.5, 10.0, 1.0)
+    tour = _Tour(p.arc_costs(), [0, 3, 1, 2, 0])
+    assert tour.cost == pytest.approx(440.0)
+    assert tour.swap_delta(0, 1, 3) == pytest.approx(-110.0)
+    tour.swap(0, 1, 3)
+    assert tour.t == [0, 1, 2, 3, 0] and tour.cost == pytest.approx(330.0)
+
+
+def test_or3opt_kicks_and_undo_keep_f_and_positions_exact() -> None:
+    """Or-3opt with and without reversed segments, kicks (some reversed) and their undo keep
+    the running F equal to F recomputed from scratch."""
+    p = paper(30, 4)
+    c = p.arc_costs()
+    rng, kick_rng = np.random.default_rng(2), random.Random(2)
+    for _ in range(100):
+        tour = _Tour(c, [0, *rng.permutation(np.arange(1, 31)).tolist(), 0])
+        before, saved = tour.cost, tour.mark()
+        i, j, k = sorted(int(x) for x in rng.choice(31, size=3, replace=False))
+        flips = (bool(rng.integers(2)), bool(rng.integers(2)))
+        delta = tour.swap_delta(i, j, k, *flips)
+        tour.swap(i, j, k, *flips)
+        assert tour.cost == pytest.approx(tour_cost(c, tour.t[1:-1]))
+        assert delta == pytest.approx(tour.cost - before)
+        tour.double_bridge(kick_rng)
+        assert sorted(tour.t[1:-1]) == list(range(1, 31))
+        assert tour.cost == pytest.approx(tour_cost(c, tour.t[1:-1]))
+        tour.undo(saved)
+        assert tour.cost == before == pytest.approx(tour_cost(c, tour.t[1:-1]))
+        assert all(tour.pos[x] == m for m, x in enumerate(tour.t[1:-1], start=1))
+
+
 def brute_force(p: Problem) -> float:
     c = p.arc_costs()
     return min(tour_cost(c, perm) for perm in itertools.permutations(range(1, p.size + 1)))
@@ -131,3 +170,26 @@ def test_alg1_first_stop_is_the_first_target_rule() -> None:
     p = paper(30, 6)
     order = solve(p, Settings(refine=False))
     assert order[0] == first_target(p.distances(), p.task_gb)
+
+
+@pytest.mark.parametrize(("w", "seed"), [(15, 5501), (25, 5502), (40, 5503)])
+def test_default_is_within_half_a_percent_of_lkh3_on_held_out_instances(w: int,
+                                                                         seed: int) -> None:
+    """Issue 18. Seeds 5501-5503 are held out: the kick budget was tuned on seeds 1000-1009
+    and docs/planner.md reports on seeds from 81784 on."""
+    p = paper(w, seed)
+    c = p.arc_costs()
+    lkh = tour_cost(c, lkh_tour(c, runs=10))
+    assert tour_cost(c, solve(p, Settings())) <= 1.005 * lkh
+
+
+def test_best_keeps_its_budget_and_is_no_worse_than_the_default() -> None:
+    """Issue 18: `best` replays the default's kicks first, then kicks until time_limit_s."""
+    p = paper(30, 5504)
+    default = fitness(p, solve(p, Settings()))
+    t0 = time.perf_counter()
+    order = solve(p, Settings(method="best", time_limit_s=0.5))
+    elapsed = time.perf_counter() - t0
+    assert sorted(order.tolist()) == list(range(1, 31))
+    assert fitness(p, order) <= default + 1e-9
+    assert 0.5 <= elapsed < 1.0

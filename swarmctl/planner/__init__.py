@@ -1,12 +1,13 @@
 """The path planner (Section 5): F of Eqs. 24-26, Algorithm 1, and the baselines it is judged by.
 
 `solve` works on a `Problem` (plain arrays); `plan` takes a validated mission and returns a
-`swarmctl.route.Route`. Everything is deterministic for a given seed, except `reference`, which
-is bounded by wall-clock time.
+`swarmctl.route.Route`. Everything is deterministic for a given seed, except `reference` and
+`best`, which are bounded by wall-clock time.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,9 +17,22 @@ from swarmctl.planner.fitness import Problem, fitness, leg_terms
 from swarmctl.planner.reference import guided_local_search
 from swarmctl.planner.refine import refine
 
-KICKS = 16
-"""Iterated-local-search rounds after 2-opt/Or-opt: enough to reach ~0.1 % of the reference at
-W = 50 (docs/planner.md) while staying far inside 50 ms."""
+KICKS = (150, 3000)
+"""Fewest and most kicks of the default refinement; in between W^3 / 800 (`default_kicks`)."""
+KICK_WORK = 1_500_000
+"""Kicks times W at most: a kick costs more on a longer tour, and this keeps W = 1000 < 3 s."""
+UNLIMITED = 1 << 62
+"""Kicks of `best`: its deadline stops it first."""
+
+
+def default_kicks(targets: int) -> int:
+    """Iterated-local-search kicks of the default planner for W targets.
+
+    The floor keeps small tours reliable and W = 50 near 100 ms; W^3 / 800 then grows quickly,
+    to 3000 at W = 134-500, and KICK_WORK bounds the time beyond (docs/planner.md).
+    """
+    low, high = KICKS
+    return min(high, KICK_WORK // max(targets, 1), max(low, targets**3 // 800))
 
 
 @dataclass(frozen=True)
@@ -31,24 +45,35 @@ class Settings:
     seed: int = 1
     refine: bool = True
     time_limit_s: float = 2.0
-    kicks: int = KICKS
+    kicks: int | None = None
+    """None: `default_kicks(W)`."""
 
 
 def solve(problem: Problem, settings: Settings) -> np.ndarray:
-    """The visiting order (node numbers 1..W) chosen by `settings.method`."""
+    """The visiting order (node numbers 1..W) chosen by `settings.method`.
+
+    `best` is the default planner (same seed, same kicks first) kicking on until
+    `time_limit_s` after the call began, so it is never worse than the default when that
+    budget covers the default's run; it refines even with `refine` off.
+    """
+    start = time.perf_counter()
     d = problem.distances()
     if settings.method == "greedy":
         return nearest_neighbour(d)
     costs = problem.arc_costs(d)
     if settings.method == "reference":
         return guided_local_search(costs, settings.time_limit_s)
-    if settings.method != "randomized-greedy":
+    if settings.method not in ("randomized-greedy", "best"):
         raise ValueError(f"unknown planner method {settings.method!r}")
     rng = np.random.default_rng(settings.seed)
     first = first_target(d, problem.task_gb)
     order, _ = randomized_greedy(costs, first, settings.k, settings.restarts, rng)
+    if settings.method == "best":
+        return refine(costs, d, order, kicks=UNLIMITED, rng=rng,
+                      deadline=start + settings.time_limit_s)
     if settings.refine:
-        order = refine(costs, d, order, kicks=settings.kicks, rng=rng)
+        kicks = default_kicks(problem.size) if settings.kicks is None else settings.kicks
+        order = refine(costs, d, order, kicks=kicks, rng=rng)
     return order
 
 
@@ -56,6 +81,7 @@ __all__ = [
     "Problem",
     "Settings",
     "fitness",
+    "default_kicks",
     "first_target",
     "leg_terms",
     "nearest_neighbour",
