@@ -67,10 +67,16 @@ def _ports(mission: Mission, opts: RunOptions) -> tuple[dict[int, int], int]:
     if opts.attach:
         base = opts.base_port or OFFBOARD_BASE_PORT
         return {i + 1: base + i for i in range(n)}, opts.gcs_port or GCS_PORT
+    base, gcs = listening_ports(n, opts)
+    return {i + 1: base + i for i in range(n)}, gcs
+
+
+def listening_ports(n: int, opts: RunOptions) -> tuple[int, int]:
+    """The controller's (first vehicle port, ground port) for `n` vehicles: the ones pinned in
+    `opts`, else free ones (the ground port right after the block when neither is pinned)."""
     base = opts.base_port or free_udp_port_block(n + 1, opts.host)
-    ports = {i + 1: base + i for i in range(n)}
-    return ports, opts.gcs_port or (base + n if not opts.base_port
-                                    else free_udp_port_block(1, opts.host))
+    return base, opts.gcs_port or (base + n if not opts.base_port
+                                   else free_udp_port_block(1, opts.host))
 
 
 async def execute(mission: Mission, route: Route, opts: RunOptions,

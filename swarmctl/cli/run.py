@@ -307,15 +307,13 @@ def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]
     and the join tells every vehicle where (`swarmctl.nodes`)."""
     from dataclasses import replace
 
-    from swarmctl.flight_run import free_udp_port_block
+    from swarmctl.flight_run import listening_ports
     from swarmctl.nodes import NodesRequest
 
     if opts.host in ("0.0.0.0", "::", ""):
         raise UserError(f"--mavlink-host {opts.host!r}: with --nodes, name the address the "
                         "vehicles send to (this host's address on their network)")
-    n = mission.swarm.vehicles
-    base = opts.base_port or free_udp_port_block(n + 1, opts.host)
-    gcs = opts.gcs_port or (free_udp_port_block(1, opts.host) if opts.base_port else base + n)
+    base, gcs = listening_ports(mission.swarm.vehicles, opts)
     return (replace(opts, attach=True, base_port=base, gcs_port=gcs),
             NodesRequest(timeout_s, opts.speedup, opts.host, base, gcs))
 
@@ -324,7 +322,9 @@ def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]
 def _vehicle_processes(mission: Any, opts: Any, dnn: Any,
                        signing_key: Path | None) -> Iterator[Any]:
     """Start one process per vehicle on free ports; yield the options that attach to them."""
-    from swarmctl.flight_run import PARKING_SPACING_M, RunOptions, free_udp_port_block
+    from dataclasses import replace
+
+    from swarmctl.flight_run import PARKING_SPACING_M, free_udp_port_block
     from swarmctl.processes import FleetLayout, VehicleProcesses
     from vehicles_sim.bus.config import free_tcp_endpoint
     from vehicles_sim.params import battery_params
@@ -345,9 +345,7 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any,
         params=tuple(f"{k}={v:g}" for k, v in battery_params(opts.battery_wh).items())
         if opts.battery_wh else ())
     with VehicleProcesses(layout):
-        yield RunOptions(speedup=opts.speedup, attach=True, base_port=base, gcs_port=gcs,
-                         tlog=opts.tlog, host=opts.host, force=opts.force,
-                         signing_key=opts.signing_key)
+        yield replace(opts, attach=True, base_port=base, gcs_port=gcs)
 
 
 def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:
