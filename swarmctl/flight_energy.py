@@ -21,8 +21,8 @@ from vehicles_sim.params import MAH_TO_WH, SPECS_BY_NAME, battery_pct
 DEFAULT_BATTERY_WH = SPECS_BY_NAME["BATT_CAPACITY"].default * MAH_TO_WH
 RESERVE_PCT = battery_pct(SPECS_BY_NAME["BATT_LOW_MAH"].default,
                           SPECS_BY_NAME["BATT_CAPACITY"].default)
-CLIMB_MPS = SPECS_BY_NAME["WPNAV_SPEED_UP"].default * SPECS_BY_NAME["WPNAV_SPEED_UP"].to_si
-DESCENT_MPS = SPECS_BY_NAME["WPNAV_SPEED_DN"].default * SPECS_BY_NAME["WPNAV_SPEED_DN"].to_si
+CLIMB_MPS = SPECS_BY_NAME["WPNAV_SPEED_UP"].default_si
+DESCENT_MPS = SPECS_BY_NAME["WPNAV_SPEED_DN"].default_si
 
 
 @dataclass(frozen=True)

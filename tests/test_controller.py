@@ -29,8 +29,8 @@ from vehicles_sim.swarm import Swarm, SwarmConfig
 pytestmark = pytest.mark.slow
 
 ALT_M, SPEED = 20.0, 20.0
-CLIMB = SPECS_BY_NAME["WPNAV_SPEED_UP"].default / 100
-DESCENT = SPECS_BY_NAME["WPNAV_SPEED_DN"].default / 100
+CLIMB = SPECS_BY_NAME["WPNAV_SPEED_UP"].default_si
+DESCENT = SPECS_BY_NAME["WPNAV_SPEED_DN"].default_si
 
 
 def small_mission(vehicles: int) -> object:

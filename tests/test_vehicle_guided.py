@@ -10,6 +10,7 @@ import time
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.test_vehicle_mavlink import config, take_off
+from tests.test_vehicle_prearm import set_param
 from vehicles_sim.geodesy import LocalFrame
 from vehicles_sim.groundstation import GroundStation
 from vehicles_sim.modes import CopterMode
@@ -134,12 +135,10 @@ def test_the_fence_flag_shows_only_when_a_fence_is_on() -> None:
         assert status is not None
         assert status.onboard_control_sensors_present & fence
         assert not status.onboard_control_sensors_enabled & fence
-        gcs.send(mavlink.MAVLink_param_set_message(1, 1, b"FENCE_ENABLE", 1.0,
-                                                   mavlink.MAV_PARAM_TYPE_REAL32))
+        set_param(gcs, "FENCE_ENABLE", 1.0)
         status = gcs.recv(["SYS_STATUS"], 3.0,
                           lambda m: bool(m.onboard_control_sensors_enabled & fence))
         assert status is not None
-        assert status.onboard_control_sensors_enabled & fence
         assert status.onboard_control_sensors_health & fence  # at home: not breached
 
 

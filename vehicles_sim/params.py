@@ -31,6 +31,10 @@ class ParamSpec:
     doc: str
     to_si: float = 1.0
 
+    @property
+    def default_si(self) -> float:
+        return self.default * self.to_si
+
 
 CM = 0.01
 MAH_TO_WH = MEAN_PACK_V / 1000.0
@@ -107,7 +111,7 @@ class Params:
     """Current parameter values, in PARAM_SPECS order (the PARAM_VALUE index)."""
 
     def __init__(self, overrides: dict[str, float] | None = None):
-        self._values = {spec.name: spec.default for spec in PARAM_SPECS}
+        self.reset()
         for name, value in (overrides or {}).items():
             if not self.set(name, value):
                 raise ValueError(f"bad parameter {name}={value}")

@@ -91,7 +91,8 @@ def stored_params(store: Path | None, cfg: SwarmConfig) -> Params:
         for line in params.load(store):
             log.warning("%s: skipped '%s' (unknown name or value out of range)", store, line)
     for name, value in cfg.params.items():
-        params.set(name, value)
+        if not params.set(name, value):
+            raise ValueError(f"bad parameter {name}={value}")
     return params
 
 

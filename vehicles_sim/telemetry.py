@@ -17,6 +17,7 @@ from vehicles_sim.energy import flight_power
 from vehicles_sim.modes import CopterMode
 from vehicles_sim.params import FENCE_ALT_MAX_BIT, FENCE_CIRCLE_BIT, FENCE_POLYGON_BIT, MAH_TO_WH
 from vehicles_sim.vehicle import VehicleModel
+from vehicles_sim.yaw import course_deg
 
 SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -202,7 +203,7 @@ def _course_cdeg(v: VehicleModel) -> int:
     ve, vn, _ = v.velocity
     if ve == 0.0 and vn == 0.0:
         return 0
-    return round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100) % 36000
+    return round(course_deg(ve, vn) * 100) % 36000
 
 
 def _current_a(v: VehicleModel) -> float:
