@@ -29,13 +29,18 @@ from swarmctl.route import Route
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
-and DNN), else the shipped any-swarm policy, else the pipeline decoder with no learned
-weights; the terminal and the report say which, and why when it is not a learned one."""
+and DNN), else a shipped any-swarm policy (`ANY_SWARM_POLICY` up to the largest N its teacher
+solved exactly, `LARGE_SWARM_POLICY` beyond). Only when none of them is installed does it
+decide with the pipeline decoder without weights, and the terminal and the report say so."""
 FALLBACK_POLICY = "decoder-only"
 ANY_SWARM_POLICY = "gdm-set"
-"""The shipped policy for any N and DNN (`policies.set_actor`): `auto` takes it where no
-policy was trained for the mission's own swarm, up to the largest N its teacher solved
-exactly (beyond, it measured below the decoder without weights: docs/learning.md)."""
+"""The shipped policy for any N and DNN (`policies.set_actor`) that imitated the exact oracle:
+`auto` takes it where no policy was trained for the mission's own swarm, up to the largest N
+that oracle taught it."""
+LARGE_SWARM_POLICY = "mlp-set-rl"
+"""The shipped any-swarm policy learnt by reward alone at N up to 64: `auto` takes it beyond
+`ANY_SWARM_POLICY`'s exact sizes, where the imitated policy has no exact teacher and this one
+is the fastest learned one to decide (docs/learning.md)."""
 BUS_FILE = "bus.json"
 
 
@@ -85,24 +90,18 @@ def make_policy(name: str, env: Any) -> PolicyChoice:
     with a clear message when it was trained for another swarm."""
     from policies.baselines import BASELINES
     from policies.checkpoint import load_policy, read_policy_meta, resolve_policy_dir
-    from policies.set_actor import is_set_policy, load_set_policy, set_policy_exact_up_to
+    from policies.set_actor import is_set_policy, load_set_policy
 
     n_uavs = env.config.system.n_uavs
     (model, input_size), = env.config.models
     if name == DEFAULT_POLICY:
-        shipped = shipped_policy_for(n_uavs, model, input_size)
-        any_swarm = resolve_policy_dir(ANY_SWARM_POLICY)
-        exact_up_to = set_policy_exact_up_to(any_swarm)
-        if shipped is None and exact_up_to is not None and n_uavs <= exact_up_to:
-            shipped = ANY_SWARM_POLICY
+        shipped = shipped_policy_for(n_uavs, model, input_size) or _any_swarm_policy(n_uavs)
         if shipped is None:
-            beyond = ("" if exact_up_to is None else
-                      f"; {ANY_SWARM_POLICY} learnt from the exact oracle up to N={exact_up_to} "
-                      "and measured no better than the decoder beyond it, docs/learning.md")
             return PolicyChoice(BASELINES[FALLBACK_POLICY](env), FALLBACK_POLICY,
                                 f"no shipped learned policy for N={n_uavs}, {model}@{input_size}"
-                                f" ({shipped_swarms()}{beyond}); --policy auto decides with "
-                                f"{FALLBACK_POLICY}, the pipeline decoder without weights")
+                                f" ({shipped_swarms()}; neither {ANY_SWARM_POLICY} nor "
+                                f"{LARGE_SWARM_POLICY} is installed); --policy auto decides "
+                                f"with {FALLBACK_POLICY}, the pipeline decoder without weights")
         name = shipped
     if name in BASELINES:
         return PolicyChoice(BASELINES[name](env), name, f"--policy {name} is a baseline")
@@ -118,6 +117,17 @@ def make_policy(name: str, env: Any) -> PolicyChoice:
         raise UserError(f"--policy {name}: trained for N={trained[0]}, {trained[1]}@{trained[2]};"
                         f" this mission flies N={n_uavs}, {model}@{input_size}")
     return PolicyChoice(load_policy(name, env), name)
+
+
+def _any_swarm_policy(n_uavs: int) -> str | None:
+    """The shipped any-swarm policy `auto` takes at this N, or None if it is not installed."""
+    from policies.checkpoint import resolve_policy_dir
+    from policies.set_actor import is_set_policy, set_policy_exact_up_to
+
+    exact_up_to = set_policy_exact_up_to(resolve_policy_dir(ANY_SWARM_POLICY))
+    if exact_up_to is not None and n_uavs <= exact_up_to:
+        return ANY_SWARM_POLICY
+    return LARGE_SWARM_POLICY if is_set_policy(resolve_policy_dir(LARGE_SWARM_POLICY)) else None
 
 
 def shipped_swarms() -> str:

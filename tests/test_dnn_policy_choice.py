@@ -1,6 +1,7 @@
 """Which policy `swarmctl run` decides with: the shipped GDM-MADDPG trained for the swarm's N
-and DNN, else the shipped any-swarm policy, else the decoder without weights (saying why),
-and a checkpoint for another swarm refused with both shapes."""
+and DNN, else a shipped any-swarm policy at every N from 2 to 64; the decoder without weights
+(saying why) only when none is installed; a checkpoint for another swarm refused with both
+shapes."""
 
 from __future__ import annotations
 
@@ -38,20 +39,27 @@ def test_auto_takes_the_any_swarm_policy_where_no_policy_was_trained_for_the_swa
     assert set(choice.policy.act(observations)) == set(env.agents)
 
 
-def test_beyond_the_exact_teachers_sizes_auto_says_why_it_decides_without_weights() -> None:
-    choice = make_policy("auto", env_for(20, "yolov5s", 640))
-    assert choice.name == "decoder-only"
-    assert choice.not_learned is not None
-    assert "N=20, yolov5s@640" in choice.not_learned and "up to N=12" in choice.not_learned
+@pytest.mark.parametrize("n_uavs", [13, 20, 64])
+def test_beyond_the_exact_teachers_sizes_auto_takes_the_pure_rl_any_swarm_policy(
+        n_uavs: int) -> None:
+    env = env_for(n_uavs, "yolov5s", 640)
+    choice = make_policy("auto", env)
+    assert (choice.name, choice.not_learned) == ("mlp-set-rl", None)
+    observations, _ = env.reset(seed=5)
+    actions = choice.policy.act(observations)
+    assert set(actions) == set(env.agents)
+    assert all(0 <= int(a) <= env.action_space(agent).n - 1 for agent, a in actions.items())
 
 
 def test_without_any_learned_policy_auto_says_why_it_decides_without_weights(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(dnn_run, "ANY_SWARM_POLICY", "no-such-policy")
+    monkeypatch.setattr(dnn_run, "LARGE_SWARM_POLICY", "no-such-policy-either")
     choice = make_policy("auto", env_for(3, "alexnet", 224))
     assert choice.name == "decoder-only"
     assert choice.not_learned is not None
     assert "N=3, alexnet@224" in choice.not_learned and "N=9 yolov5s@640" in choice.not_learned
+    assert "no-such-policy-either" in choice.not_learned
 
 
 def test_a_baseline_asked_for_by_name_is_reported_as_not_learned() -> None:
