@@ -7,6 +7,10 @@ failsafe or goes silent is reported by sysid while the others fly on.
 
 Every target the leader reaches is announced as a `TargetReached` to the hooks given to the
 controller (async callables): the DNN stage of the zenoh bus plugs in there.
+
+The controller opens its command link and ground listener through a `transport.Transport`
+(real UDP and MAVSDK unless told otherwise) and decides from what they return and hear
+alone, so its decisions can be tested on scripted vehicles.
 """
 
 from __future__ import annotations
@@ -22,12 +26,13 @@ from typing import Any, Literal
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.flight_state import Reached, TrackPoint, VehicleState
-from swarmctl.link import LinkError, SwarmLink, listen_gcs
+from swarmctl.link import UdpTransport
 from swarmctl.mission import Mission
 from swarmctl.outcome import HELD
 from swarmctl.preflight import Battery, Expected, problems
 from swarmctl.route import Route
 from swarmctl.tlog import TlogWriter
+from swarmctl.transport import CommandLink, GroundListener, LinkError, Transport
 from swarmctl.vehicle_missions import UploadPlan
 
 Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", "lost",
@@ -131,12 +136,16 @@ Notify = Callable[[str], None]
 
 
 class Controller:
-    """Runs one mission over `config`'s ports; `run()` returns the `FlightRecord`."""
+    """Runs one mission over `config`'s ports; `run()` returns the `FlightRecord`.
+
+    `transport` opens the link and the ground listener (None: `UdpTransport`, the real wire).
+    """
 
     def __init__(self, mission: Mission, route: Route, plans: list[UploadPlan],
                  config: ControllerConfig, hooks: Sequence[TargetHook] = (),
-                 notify: Notify | None = None):
+                 notify: Notify | None = None, transport: Transport | None = None):
         self.config = config
+        self.transport = transport or UdpTransport()
         self.hooks = list(hooks)
         self.notify = notify or (lambda line: None)
         o = mission.origin
@@ -162,11 +171,13 @@ class Controller:
         stop = stop or asyncio.Event()
         cfg = self.config
         tlog = TlogWriter(cfg.tlog) if cfg.tlog else None
-        monitor = link = None
+        monitor: GroundListener | None = None
+        link: CommandLink | None = None
         try:
-            monitor = await listen_gcs(cfg.gcs_port, self._on_message, tlog, cfg.host,
-                                       cfg.signing_key)
-            link = await SwarmLink.open(cfg.vehicle_ports.values(), cfg.host, cfg.signing_key)
+            monitor = await self.transport.listen(cfg.gcs_port, self._on_message, tlog,
+                                                  cfg.host, cfg.signing_key)
+            link = await self.transport.connect(cfg.vehicle_ports.values(), cfg.host,
+                                                cfg.signing_key)
             await self._prepare(link)
             if self.flying and not stop.is_set():
                 await self._start(link)
@@ -193,7 +204,7 @@ class Controller:
             self.record.outcomes[sysid] = Outcome(sysid, status, reason)
             self.notify(f"vehicle {sysid}: {status}" + (f" ({reason})" if reason else ""))
 
-    async def _prepare(self, link: SwarmLink) -> None:
+    async def _prepare(self, link: CommandLink) -> None:
         """Find every vehicle, upload and verify all missions in parallel."""
         cfg = self.config
         found = await link.discover(self._plans, cfg.connect_timeout_s)
@@ -214,7 +225,7 @@ class Controller:
         await asyncio.gather(*(self._upload(link, s) for s in self.flying))
         self.record.upload_wall_s = time.perf_counter() - t0
 
-    async def _preflight(self, link: SwarmLink, found: set[int], expected: Expected) -> bool:
+    async def _preflight(self, link: CommandLink, found: set[int], expected: Expected) -> bool:
         """Check every vehicle before any uploads or arms; True when the swarm may fly
         (nothing wrong, or `force`), else every vehicle is held with its reasons."""
         await self._hear_state(found)
@@ -255,7 +266,7 @@ class Controller:
         self._hold(wrong)
         return True
 
-    def _dropped_note(self, link: SwarmLink, sysid: int) -> str | None:
+    def _dropped_note(self, link: CommandLink, sysid: int) -> str | None:
         """Why a vehicle may seem silent to a signing run: its frames failed the check."""
         port = self.config.vehicle_ports[sysid]
         dropped = link.dropped(port)
@@ -272,7 +283,7 @@ class Controller:
                 and states[s].gps_fix is not None for s in sysids):
             await asyncio.sleep(0.02)
 
-    async def _upload(self, link: SwarmLink, sysid: int) -> None:
+    async def _upload(self, link: CommandLink, sysid: int) -> None:
         plan = self._plans[sysid]
         try:
             self.record.upload_s[sysid] = await link.upload(sysid, plan.items)
@@ -282,7 +293,7 @@ class Controller:
         self.notify(f"vehicle {sysid}: {len(plan.items)} items uploaded and read back "
                     f"({self.record.upload_s[sysid] * 1000:.0f} ms)")
 
-    async def _start(self, link: SwarmLink) -> None:
+    async def _start(self, link: CommandLink) -> None:
         """Arm and start every vehicle at once (one gather), so the formation leaves together."""
         ready = self.flying
         await self._hear_clocks(ready)
@@ -320,7 +331,7 @@ class Controller:
             offsets[sysid] = lead - own if lead is not None and own is not None else 0.0
         return offsets
 
-    async def _start_one(self, link: SwarmLink, sysid: int) -> None:
+    async def _start_one(self, link: CommandLink, sysid: int) -> None:
         """Start one vehicle; the leader's accepted start is time 0 of the report.
 
         On a lossy link every acknowledgement may be lost while the vehicle flies: at
@@ -376,7 +387,7 @@ class Controller:
                 self._resolve(sysid, "incomplete", f"landed after {state.items_reached} of "
                               f"{len(state.flown_seqs)} items")
 
-    async def _go_home(self, link: SwarmLink) -> None:
+    async def _go_home(self, link: CommandLink) -> None:
         """Ctrl-C: every vehicle still flying returns to launch; wait for them to land."""
         self.record.interrupted = True
         airborne = [s for s in self.flying if self.record.states[s].armed]

@@ -13,6 +13,8 @@ stream makes the report agree with the tlog by construction.
 With a MAVLink 2 signing key both sides check what they hear and the commands go out signed:
 the monitor verifies with `vehicles_sim.signing`, and MAVSDK, which cannot sign, talks to
 each vehicle through a `signing_relay.SigningRelay`.
+
+`UdpTransport` opens both: it is the controller's default `transport.Transport`.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from swarmctl.mission_items import MissionItem
 from swarmctl.signing_relay import SigningRelay, Verifier
 from swarmctl.tlog import TlogWriter
+from swarmctl.transport import LinkError, OnMessage
 from swarmctl.vehicle_missions import mission_difference
 
 if TYPE_CHECKING:
@@ -43,15 +46,6 @@ RETRIED = frozenset({"TIMEOUT", "BUSY", "CONNECTION_ERROR", "UNKNOWN", "NO_SYSTE
 """TRANSFER_CANCELLED is the vehicle giving up on items that never arrived (its re-requests
 all lost), not a refusal of the mission: the upload is tried again from the start."""
 KNOWN_AUTOPILOTS = ("ARDUPILOT", "PX4")
-
-
-class LinkError(Exception):
-    """A vehicle that could not be reached or refused what it was asked; names the sysid."""
-
-    def __init__(self, sysid: int, reason: str):
-        super().__init__(f"vehicle {sysid}: {reason}")
-        self.sysid = sysid
-        self.reason = reason
 
 
 def _result_name(exc: Exception) -> str:
@@ -243,9 +237,6 @@ def _from_mavsdk(raw: Any) -> MissionItem:
                        param4=raw.param4, mission_type=raw.mission_type)
 
 
-OnMessage = Callable[[mavlink.MAVLink_message, float], None]
-
-
 class GcsMonitor(asyncio.DatagramProtocol):
     """Parses everything arriving on the ground-station port; logs each packet to the tlog.
 
@@ -291,11 +282,19 @@ class GcsMonitor(asyncio.DatagramProtocol):
             self.transport.close()
 
 
-async def listen_gcs(port: int, on_message: OnMessage, tlog: TlogWriter | None = None,
-                     host: str = "127.0.0.1", signing_key: bytes | None = None) -> GcsMonitor:
-    """Bind the ground-station port and start parsing; OSError if it is taken."""
-    loop = asyncio.get_running_loop()
-    _, monitor = await loop.create_datagram_endpoint(
-        lambda: GcsMonitor(on_message, tlog, signing_key, f"ground port udp {host}:{port}"),
-        local_addr=(host, port))
-    return monitor
+class UdpTransport:
+    """The real wire, the controller's default `Transport`: a `GcsMonitor` bound to the
+    ground port, and one MAVSDK `SwarmLink` listening on every vehicle port."""
+
+    async def listen(self, port: int, on_message: OnMessage, tlog: TlogWriter | None,
+                     host: str, signing_key: bytes | None) -> GcsMonitor:
+        """Bind the ground-station port and start parsing; OSError if it is taken."""
+        loop = asyncio.get_running_loop()
+        _, monitor = await loop.create_datagram_endpoint(
+            lambda: GcsMonitor(on_message, tlog, signing_key, f"ground port udp {host}:{port}"),
+            local_addr=(host, port))
+        return monitor
+
+    async def connect(self, ports: Iterable[int], host: str,
+                      signing_key: bytes | None) -> SwarmLink:
+        return await SwarmLink.open(ports, host, signing_key)

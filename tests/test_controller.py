@@ -1,15 +1,15 @@
 """End-to-end flights through real UDP MAVLink: the controller, MAVSDK and simulated vehicles.
 
 Each test flies a small mission at a high speed-up and checks what the report says against
-the plan, the vehicle model's own truth, and Eq. 17.
+the plan, the vehicle model's own truth, and Eq. 17: what only the real wire and the vehicle
+model show (MAVSDK's transfers and retries, loss, physics, the tlog). The controller's
+decisions (outcomes, time-outs, the preflight's hold, clocks) are tested on scripted
+vehicles in `test_controller_logic.py`.
 """
 
 from __future__ import annotations
 
-import asyncio
-import functools
 import math
-import time
 
 import pytest
 from conftest import free_udp_port_block
@@ -23,7 +23,7 @@ from swarmctl.planner.routes import plan
 from swarmctl.report import build_report
 from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim.faults import FaultSpec
-from vehicles_sim.params import SPECS_BY_NAME, battery_params
+from vehicles_sim.params import SPECS_BY_NAME
 from vehicles_sim.swarm import Swarm, SwarmConfig
 
 pytestmark = pytest.mark.slow
@@ -48,43 +48,21 @@ targets:
 """)
 
 
-def start_swarms(mission, groups, speedup, stagger_s=0.0):
-    """One in-process Swarm per group (dicts of SwarmConfig fields with first_index and
-    vehicles), each on a clock of its own started `stagger_s` after the one before; sysids
-    no group covers never answer. Returns (base port, swarms)."""
-    n = mission.swarm.vehicles
-    base = free_udp_port_block(n + 1)
-    o = mission.origin
-    swarms = []
-    for i, g in enumerate(groups):
-        if i and stagger_s:
-            time.sleep(stagger_s)
-        swarms.append(Swarm(SwarmConfig(speedup=speedup, home=(o.lat, o.lon, o.alt_m),
-                                         offboard_base_port=base, gcs_port=base + n,
-                                         listen_base_port=0, **g)).start())
-    return base, swarms
-
-
-async def fly(mission, groups, speedup, hooks=(), tlog=None, killed=(), stagger_s=0.0,
-              **config):
-    """Fly `mission` over real UDP; return the route, record, report and the vehicles' truth.
-
-    `hooks` are called with the swarms first, so a test can kill one mid-flight (and list
-    it in `killed`, which is not stopped again)."""
+async def fly(mission, swarm, speedup, hooks=(), tlog=None):
+    """Fly `mission` over real UDP with one in-process Swarm (SwarmConfig fields in
+    `swarm`); return the route, record, report and the vehicles' truth."""
     route = plan(mission)
     plans = upload_plans(build_missions(route, mission), route, mission)
     n = mission.swarm.vehicles
-    base, swarms = start_swarms(mission, groups, speedup, stagger_s)
+    base = free_udp_port_block(n + 1)
+    o = mission.origin
     cfg = ControllerConfig({i + 1: base + i for i in range(n)}, base + n, tlog=tlog,
-                           **{"connect_timeout_s": 5.0, "flight_timeout_s": 60.0, **config})
-    bound = [functools.partial(hook, swarms) for hook in hooks]
-    try:
-        record = await Controller(mission, route, plans, cfg, bound).run()
-        truths = {r.sysid: r for s in swarms if s not in killed for r in s.reports()}
-    finally:
-        for s in swarms:
-            if s not in killed:
-                s.stop()
+                           connect_timeout_s=5.0, flight_timeout_s=60.0)
+    with Swarm(SwarmConfig(vehicles=n, speedup=speedup, home=(o.lat, o.lon, o.alt_m),
+                           offboard_base_port=base, gcs_port=base + n, listen_base_port=0,
+                           **swarm)) as vehicles:
+        record = await Controller(mission, route, plans, cfg, hooks).run()
+        truths = {r.sysid: r for r in vehicles.reports()}
     return route, record, build_report(record, speedup), truths
 
 
@@ -92,12 +70,11 @@ async def test_small_mission_flies_as_planned(tmp_path) -> None:
     mission = small_mission(3)
     events: list[TargetReached] = []
 
-    async def hook(swarms: list[Swarm], event: TargetReached) -> None:
+    async def hook(event: TargetReached) -> None:
         events.append(event)
 
-    route, record, report, truth = await fly(
-        mission, [{"first_index": 0, "vehicles": 3}], speedup=100.0, hooks=[hook],
-        tlog=tmp_path / "flight.tlog")
+    route, record, report, truth = await fly(mission, {}, speedup=100.0, hooks=[hook],
+                                             tlog=tmp_path / "flight.tlog")
     assert {s: v["status"] for s, v in report["vehicles"].items()} == dict.fromkeys(
         ("1", "2", "3"), "completed")
     assert [t["id"] for t in report["targets"]] == list(route.sequence)
@@ -141,75 +118,14 @@ async def test_small_mission_flies_as_planned(tmp_path) -> None:
     assert seen == [1, 3, 4, 5, 6]
 
 
-async def test_killed_and_silent_vehicles_are_reported_and_the_rest_finish() -> None:
-    mission = small_mission(4)
-    route = plan(mission)
-    killed: list[Swarm] = []
-
-    async def kill_vehicle_3(swarms: list[Swarm], event: TargetReached) -> None:
-        if event.target_id == route.sequence[0]:
-            killed.append(swarms[1])
-            await asyncio.to_thread(swarms[1].stop)
-
-    groups = [{"first_index": 0, "vehicles": 2}, {"first_index": 2, "vehicles": 1}]
-    _, _, report, _ = await fly(mission, groups, speedup=200.0, hooks=[kill_vehicle_3],
-                                killed=killed, connect_timeout_s=2.0, silence_timeout_s=1.5)
-    vehicles = report["vehicles"]
-    assert killed
-    assert vehicles["1"]["status"] == vehicles["2"]["status"] == "completed"
-    assert vehicles["3"]["status"] == "lost"
-    assert vehicles["3"]["reason"].startswith("no MAVLink for")
-    assert 0 < vehicles["3"]["items_reached"] < 5
-    assert vehicles["4"]["status"] == "no_answer"
-    assert "no autopilot heartbeat" in vehicles["4"]["reason"]
-    assert vehicles["4"]["items_uploaded"] == 0
-    assert all(t["reached_s"] is not None for t in report["targets"])
-    assert [t["id"] for t in report["targets"]] == list(route.sequence)
-
-
-async def test_refused_mission_and_battery_failsafe_are_reported_by_sysid() -> None:
-    mission = small_mission(3)
-    groups = [{"first_index": 0, "vehicles": 1},
-              {"first_index": 1, "vehicles": 1, "params": battery_params(3.0)},
-              {"first_index": 2, "vehicles": 1, "capacity": 4}]
-    _, _, report, truth = await fly(mission, groups, speedup=200.0)
-    vehicles = report["vehicles"]
-    assert vehicles["1"]["status"] == "completed"
-    assert vehicles["2"]["status"] == "failsafe"
-    assert vehicles["2"]["failsafe"] == vehicles["2"]["reason"] == (
-        "Failsafe: battery, returning to launch")
-    assert truth[2].failsafe == "battery" and truth[2].landed
-    assert vehicles["2"]["items_reached"] < 5
-    assert vehicles["3"]["status"] == "refused"
-    assert vehicles["3"]["reason"] == "mission refused (TOO_MANY_MISSION_ITEMS)"
-    assert truth[3].mission_state == "NO_MISSION" and not truth[3].armed
-
-
 async def test_mission_completes_under_20_percent_loss_each_way() -> None:
     mission = small_mission(3)
     faults = FaultSpec(drop_in=0.2, drop_out=0.2, seed=7)
     route, _, report, truth = await fly(
-        mission, [{"first_index": 0, "vehicles": 3, "faults": faults,
-                   "request_timeout_s": 0.3}], speedup=100.0)
+        mission, {"faults": faults, "request_timeout_s": 0.3}, speedup=100.0)
     assert {v["status"] for v in report["vehicles"].values()} == {"completed"}, report["vehicles"]
     assert all(r.mission_state == "COMPLETE" for r in truth.values())
     reached = [t["reached_s"] for t in report["targets"]]
     assert None not in reached and reached == sorted(reached)
     assert report["flown_over_planned"] == pytest.approx(1.0, abs=0.03)
     assert not math.isnan(report["duration_s"])
-
-
-async def test_vehicles_on_clocks_of_their_own_report_the_duration_of_one_clock() -> None:
-    """Under --processes every vehicle process starts its simulated clock on its own;
-    `duration_s` once read each vehicle's landing on its own clock against the leader's
-    start (3 912 s against 3 230 s in-process at N = 24, issue 15). The followers' clock
-    here starts 1 s of wall, 100 simulated s, before the leader's."""
-    mission = small_mission(3)
-    _, _, shared, _ = await fly(mission, [{"first_index": 0, "vehicles": 3}], speedup=100.0)
-    _, record, apart, _ = await fly(
-        mission, [{"first_index": 1, "vehicles": 2}, {"first_index": 0, "vehicles": 1}],
-        speedup=100.0, stagger_s=1.0)
-    assert {v["status"] for v in apart["vehicles"].values()} == {"completed"}
-    assert record.clock_offsets_s[2] == pytest.approx(-100.0, abs=30.0)
-    tick = 2 * SwarmConfig.tick_s * 100.0
-    assert apart["duration_s"] == pytest.approx(shared["duration_s"], abs=tick)

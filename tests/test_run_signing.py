@@ -1,6 +1,7 @@
 """`swarmctl run --signing-key` (issue 16, item 3): the controller signs what it sends and
 hears only frames signed with the key, attached to signing vehicles or with embedded ones.
-No key against signing vehicles, or a wrong key, is refused before anything flies."""
+A wrong key is refused before anything flies; so is no key against signing vehicles, a
+decision of the controller's tested on scripted vehicles (`test_controller_logic.py`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import json
 import os
 import socket
 import subprocess
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -73,20 +73,6 @@ def test_the_right_key_flies_signing_vehicles_and_none_of_its_frames_is_dropped(
 
 
 @pytest.mark.slow
-def test_no_key_against_signing_vehicles_is_refused_at_once(
-        mission_file: Path, tmp_path: Path, signing_swarm: tuple[Swarm, int, int]) -> None:
-    swarm, base, gcs = signing_swarm
-    t0 = time.monotonic()
-    done, report = attach(mission_file, tmp_path / "out", base, gcs)
-    assert done.returncode == 3, done.stdout + done.stderr
-    assert time.monotonic() - t0 < 10.0  # not after each unsigned command has timed out
-    assert report["signing"] == {"signed": False, "dropped": 0}
-    why = "signs its MAVLink 2 frames, and this run has no signing key (--signing-key)"
-    assert report["preflight"]["problems"] == {"1": [why], "2": [why]}
-    assert not any(r.armed or r.mission_state != "NO_MISSION" for r in swarm.reports())
-
-
-@pytest.mark.slow
 def test_a_wrong_key_hears_nothing_and_sends_nothing(
         mission_file: Path, tmp_path: Path, signing_swarm: tuple[Swarm, int, int]) -> None:
     swarm, base, gcs = signing_swarm
@@ -124,9 +110,8 @@ def test_a_bad_key_file_is_one_line_and_exit_2(mission_file: Path, tmp_path: Pat
     assert done.returncode == 2
     assert "expected 64 hex digits" in done.stderr and "Traceback" not in done.stderr
     layout = FleetLayout(run="r", vehicles=1, home=(0.0, 0.0, 0.0), spacing_m=5.0, speedup=1.0,
-                         offboard_base_port=1, gcs_port=2, hub="tcp/127.0.0.1:1",
-                         signing_key=short)
-    argv = layout.argv(0)
+                         hub="tcp/127.0.0.1:1", signing_key=short)
+    argv = layout.argv()
     assert argv[argv.index("--signing-key") + 1] == str(short)
 
 
