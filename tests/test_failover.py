@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 
 from swarmctl.dnn_run import BusOptions, DnnRun
-from swarmctl.flight_run import free_udp_port_block
 from swarmctl.planner.routes import plan
 from swarmctl.processes import FleetLayout, VehicleProcesses
 from tests.dnn_helpers import demo_mission, reached
@@ -18,10 +17,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:The given buf
 
 
 def _layout(dnn: DnnRun, n: int) -> FleetLayout:
-    base = free_udp_port_block(n + 1)
     return FleetLayout(run=dnn.spec.run, vehicles=n, home=(47.397742, 8.545594, 488.0),
-                       spacing_m=5.0, speedup=50.0, offboard_base_port=base,
-                       gcs_port=base + n, hub=dnn.hub, credentials=dnn.credentials.path)
+                       spacing_m=5.0, speedup=50.0, hub=dnn.hub,
+                       credentials=dnn.credentials.path)
 
 
 def test_killed_follower_is_noticed_and_its_tasks_rerun_elsewhere(tmp_path: Path) -> None:

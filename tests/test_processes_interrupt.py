@@ -13,6 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from swarmctl.processes_bench import VEHICLE_PREFIX, comm, descendants
+from vehicles_sim.fork_server import SERVER_NAME
+
 pytestmark = pytest.mark.slow
 
 MISSION = """\
@@ -28,12 +31,10 @@ targets:
 """
 
 
-def _children(pid: int) -> set[int]:
-    """Direct children of `pid`, from /proc (the vehicle processes of a run)."""
-    kids: set[int] = set()
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        kids |= {int(c) for c in (task / "children").read_text().split()}
-    return kids
+def _fleet(pid: int) -> set[int]:
+    """The fork server and the vehicle processes below `pid`, from /proc."""
+    return {p for p in descendants(pid) if comm(p) == SERVER_NAME
+            or comm(p).startswith(VEHICLE_PREFIX)}
 
 
 def _running(pid: int) -> bool:
@@ -45,8 +46,9 @@ def _running(pid: int) -> bool:
 
 
 def _start(mission: Path, out: Path) -> tuple[subprocess.Popen[str], set[int]]:
-    """A `swarmctl run --processes` flying, once its leader has reached target A, and its
-    vehicle processes. Its own process group, as a shell gives a foreground job."""
+    """A `swarmctl run --processes` flying, once its leader has reached target A, and every
+    process it started (fork server, vehicles). Its own process group, as a shell gives a
+    foreground job."""
     proc = subprocess.Popen([sys.executable, "-m", "swarmctl", "run", str(mission),
                              "--processes", "--speedup", "5", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -55,10 +57,10 @@ def _start(mission: Path, out: Path) -> tuple[subprocess.Popen[str], set[int]]:
     for line in proc.stdout:
         if "leader reached A" in line:
             break
-    vehicles = _children(proc.pid)
-    assert len(vehicles) == 3 and all(_running(p) for p in vehicles)
+    started = _fleet(proc.pid)
+    assert len(started) == 4 and all(_running(p) for p in started)
     time.sleep(0.3)  # the target's DNN tasks are in flight on the vehicle processes
-    return proc, vehicles
+    return proc, started
 
 
 @pytest.mark.parametrize("stop", ["ctrl-c", "sigterm"])

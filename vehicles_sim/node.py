@@ -1,39 +1,44 @@
-"""`python -m vehicles_sim.node`: one whole vehicle in its own OS process.
+"""One whole vehicle of `swarmctl run --processes`, in a process forked by the fork server.
 
-Its MAVLink autopilot endpoint (as `python -m vehicles_sim --index i`) plus, on the zenoh
-bus, its compute node, policy agent and liveliness token (`vehicles_sim.compute.vehicle`).
-Prints `ready` on stdout once both are up; runs until SIGTERM or SIGINT. `swarmctl run
---processes` starts one per vehicle.
+Its MAVLink autopilot endpoint plus, on the zenoh bus, its compute node, policy agent and
+liveliness token (`vehicles_sim.compute.vehicle`). What every vehicle of the fleet shares
+(arguments, keys, the DNN model with its weights) is built once by `preload` in the fork
+server (`vehicles_sim.fork_server`) and inherited copy-on-write; `serve` is what one forked
+vehicle runs. Every port a vehicle binds is the OS's pick (its MAVLink UDP socket, its zenoh
+listener), and it reports its MAVLink address once ready; it sends MAVLink nowhere until
+told where on its control pipe, so the controller picks its own ports after every vehicle
+has bound its own, and no vehicle can take them first.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
-import os
 import signal
 import sys
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import IO, Any
 
 from vehicles_sim.swarm import Swarm, SwarmConfig
 
 STOP_SIGNALS = {signal.SIGTERM, signal.SIGINT}
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--index", type=int, required=True, help="vehicle index i (sysid i+1)")
+def fleet_parser() -> argparse.ArgumentParser:
+    """What every vehicle of one run shares: the fork server's command line."""
+    p = argparse.ArgumentParser(prog="python -m vehicles_sim.fork_server",
+                                description="the vehicle processes of one swarmctl run")
     p.add_argument("--vehicles", type=int, required=True, help="N, the swarm's size")
     p.add_argument("--run", required=True, help="the run's name on the bus")
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--home", required=True, help="LAT,LON,ALT of vehicle 0's home")
     p.add_argument("--spacing", type=float, default=5.0, help="metres between homes")
-    p.add_argument("--offboard-port", type=int, required=True, help="base port: i sends to +i")
-    p.add_argument("--gcs-port", type=int, required=True)
     p.add_argument("--param", action="append", default=[], help="NAME=VALUE")
-    p.add_argument("--listen", help="peer mode: this vehicle's tcp/127.0.0.1:PORT")
-    p.add_argument("--connect", action="append", default=[],
-                   help="peer endpoints to link to, or with --router the router")
+    p.add_argument("--connect", required=True,
+                   help="the leader's peer endpoint, or with --router the router")
     p.add_argument("--router", action="store_true", help="be a client of the --connect router")
     p.add_argument("--model", default="yolov5s")
     p.add_argument("--input-size", type=int, default=320)
@@ -42,61 +47,76 @@ def _parser() -> argparse.ArgumentParser:
                    help="the run's zenoh user:password file (vehicles_sim.bus.auth)")
     p.add_argument("--signing-key", type=Path, default=None,
                    help="MAVLink 2 signing key file (vehicles_sim.signing)")
-    p.add_argument("--no-policy-agent", action="store_true",
-                   help="the leader: its policy lives with the decision maker in swarmctl run")
     return p
 
 
-def die_with_parent() -> None:
-    """Ask Linux for SIGTERM when the process that started this one dies (even by SIGKILL),
-    so a vehicle never outlives its `swarmctl run`; then check the parent is still there
-    (it may have died before the request). Elsewhere a no-op."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
+@dataclass(frozen=True)
+class Preloaded:
+    """Everything the fleet's vehicles share, built before the first fork."""
 
-    parent = os.getppid()
-    libc = ctypes.CDLL(None, use_errno=True)
-    pr_set_pdeathsig = 1
-    libc.prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != parent:
-        sys.exit(0)
+    args: argparse.Namespace
+    spec: Any
+    """The run's `DnnSpec`, its policy shapes already computed."""
+    models: dict[str, Any]
+    """Model name -> `SplitModel`: one set of weights, shared by every forked vehicle."""
+    home: tuple[float, float, float]
+    params: dict[str, float]
+    policy_key: bytes | None
+    auth: Any
+    signing_key: bytes | None
 
 
-def main(argv: list[str] | None = None) -> None:
+def preload(argv: list[str] | None = None) -> Preloaded:
+    """Parse the fleet's arguments, import torch and build the model (no thread started)."""
     from vehicles_sim import runner
     from vehicles_sim.bus.auth import BusCredentials
-    from vehicles_sim.bus.config import client_config, peer_config
     from vehicles_sim.bus.policy_msg import load_key
-    from vehicles_sim.bus.session import open_session
-    from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
+    from vehicles_sim.compute.vehicle import DnnSpec
     from vehicles_sim.signing import load_signing_key
 
-    args = _parser().parse_args(argv)
-    # Taken by sigwait below, never by a handler: a handler that sets an Event the main
-    # thread waits on can run while that thread holds the Event's lock, and deadlocks
-    # (a vehicle outlived its killed run 1 time in 8). Blocked before any thread starts,
-    # so every thread inherits the mask and the signals stay pending for sigwait.
-    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-    die_with_parent()
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format=f"vehicle {args.index}: %(levelname)s %(message)s")
-    lat, lon, alt = runner.parse_home(args.home)
-    swarm = Swarm(SwarmConfig(
-        vehicles=1, first_index=args.index, speedup=args.speedup, home=(lat, lon, alt),
-        spacing_m=args.spacing, offboard_base_port=args.offboard_port,
-        gcs_port=args.gcs_port, listen_base_port=0, params=runner.parse_params(args.param),
-        signing_key=load_signing_key(args.signing_key) if args.signing_key else None))
+    args = fleet_parser().parse_args(argv)
     spec = DnnSpec(args.run, args.vehicles, args.model, args.input_size)
-    key = load_key(args.policy_key) if args.policy_key else None
-    auth = BusCredentials.load(args.bus_credentials) if args.bus_credentials else None
-    config = (client_config(args.connect[0], auth=auth) if args.router
-              else peer_config(args.listen, args.connect, auth=auth))
+    _ = spec.shapes  # cached now, so no vehicle builds the swarm's environment again
+    return Preloaded(
+        args=args, spec=spec, models={args.model: spec.build_model()},
+        home=runner.parse_home(args.home), params=runner.parse_params(args.param),
+        policy_key=load_key(args.policy_key) if args.policy_key else None,
+        auth=BusCredentials.load(args.bus_credentials) if args.bus_credentials else None,
+        signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
+
+
+def parse_destinations(line: str) -> list[tuple[str, int]]:
+    """'HOST:PORT HOST:PORT ...' -> where the vehicle sends its MAVLink."""
+    from vehicles_sim.bus.nodes import parse_address
+
+    return [parse_address(word, "destination") for word in line.split()]
+
+
+def serve(pre: Preloaded, index: int, report: Callable[[str], None], control: IO[bytes]) -> None:
+    """Run vehicle `index` until SIGTERM or SIGINT (blocked by the caller before any thread
+    starts, so every thread inherits the mask and the signal waits for `sigwait`)."""
+    from policies.env.assignment import LEADER
+    from vehicles_sim.bus.config import any_port_endpoint, client_config, peer_config
+    from vehicles_sim.bus.nodes import format_address
+    from vehicles_sim.bus.session import open_session
+    from vehicles_sim.compute.vehicle import VehicleCompute
+
+    a = pre.args
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, force=True,
+                        format=f"vehicle {index}: %(levelname)s %(message)s")
+    swarm = Swarm(SwarmConfig(
+        vehicles=1, first_index=index, speedup=a.speedup, home=pre.home, spacing_m=a.spacing,
+        offboard_base_port=None, gcs_port=None, listen_base_port=0, params=pre.params,
+        signing_key=pre.signing_key))
+    config = (client_config(a.connect, auth=pre.auth) if a.router
+              else peer_config(any_port_endpoint(), [a.connect], auth=pre.auth))
     session = open_session(config)
     swarm.start()
-    compute = VehicleCompute(session, spec, args.index, {args.model: spec.build_model()}, key,
-                             policy_agent=not args.no_policy_agent)
-    print("ready", flush=True)
+    compute = VehicleCompute(session, pre.spec, index, pre.models, pre.policy_key,
+                             policy_agent=index != LEADER)
+    threading.Thread(target=_follow_control, args=(swarm, index, control), daemon=True,
+                     name="control").start()
+    report(f"ready {index} {format_address(*swarm.addresses[0])}")
     try:
         signal.sigwait(STOP_SIGNALS)
     finally:
@@ -105,5 +125,11 @@ def main(argv: list[str] | None = None) -> None:
         swarm.stop()
 
 
-if __name__ == "__main__":
-    main()
+def _follow_control(swarm: Swarm, index: int, control: IO[bytes]) -> None:
+    """Each line from the fork server names every address the vehicle sends to from then
+    on; the pipe closes when the server goes."""
+    for line in control:
+        try:
+            swarm.set_destinations(index, parse_destinations(line.decode()))
+        except (ValueError, TimeoutError) as exc:
+            logging.getLogger(__name__).warning("bad destinations %r: %s", line, exc)

@@ -45,14 +45,22 @@ def free_tcp_endpoint(host: str = LOOPBACK) -> str:
     return tcp_endpoint(free_port(socket.SOCK_STREAM, host), host)
 
 
-def check_endpoint(endpoint: str) -> str:
-    """Reject anything but `tcp/HOST:PORT`, the only locator form our runs use."""
+def any_port_endpoint(host: str = LOOPBACK) -> str:
+    """A listen endpoint on port 0: the OS binds a free port, and zenoh's gossip tells the
+    other peers which, so nobody picks a port that another process may take first."""
+    return tcp_endpoint(0, host)
+
+
+def check_endpoint(endpoint: str, listen: bool = False) -> str:
+    """Reject anything but `tcp/HOST:PORT`, the only locator form our runs use (port 0 only
+    to listen on: the OS picks)."""
     proto, sep, rest = endpoint.partition("/")
     host, colon, port = rest.rpartition(":")
     if proto != "tcp" or not sep or not colon or not host or not port.isdigit():
         raise ValueError(f"zenoh endpoint {endpoint!r} is not of the form tcp/HOST:PORT")
-    if not 0 < int(port) < 65536:
-        raise ValueError(f"zenoh endpoint {endpoint!r} has port {port} outside 1..65535")
+    low = 0 if listen else 1
+    if not low <= int(port) < 65536:
+        raise ValueError(f"zenoh endpoint {endpoint!r} has port {port} outside {low}..65535")
     return endpoint
 
 
@@ -60,7 +68,7 @@ def _base(mode: Mode, listen: list[str], connect: list[str], shm: ShmSettings,
           auth: BusCredentials | None = None) -> dict[str, Any]:
     config: dict[str, Any] = {
         "mode": mode,
-        "listen": {"endpoints": [check_endpoint(e) for e in listen]},
+        "listen": {"endpoints": [check_endpoint(e, listen=True) for e in listen]},
         "connect": {"endpoints": [check_endpoint(e) for e in connect]},
         "scouting": {
             "multicast": {"enabled": False},
