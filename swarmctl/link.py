@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import socket
 import time
 from collections.abc import Awaitable, Callable, Iterable
 from typing import TYPE_CHECKING, Any, TypeVar, cast
@@ -46,6 +47,12 @@ RETRIED = frozenset({"TIMEOUT", "BUSY", "CONNECTION_ERROR", "UNKNOWN", "NO_SYSTE
 """TRANSFER_CANCELLED is the vehicle giving up on items that never arrived (its re-requests
 all lost), not a refusal of the mission: the upload is tried again from the start."""
 KNOWN_AUTOPILOTS = ("ARDUPILOT", "PX4")
+
+
+GROUND_RCVBUF = 4 * 1024 * 1024
+"""Receive buffer asked for on the ground port (the kernel caps it at net.core.rmem_max):
+with 64 vehicle processes about 1 400 messages a second arrive there, and with the default
+buffer a busy controller lost tens of thousands of them in one flight (docs/deploy.md)."""
 
 
 def _result_name(exc: Exception) -> str:
@@ -288,11 +295,21 @@ class UdpTransport:
 
     async def listen(self, port: int, on_message: OnMessage, tlog: TlogWriter | None,
                      host: str, signing_key: bytes | None) -> GcsMonitor:
-        """Bind the ground-station port and start parsing; OSError if it is taken."""
+        """Bind the ground-station port and start parsing; OSError if it is taken. The
+        socket asks for a `GROUND_RCVBUF` receive buffer, since every vehicle's telemetry
+        lands on this one port (docs/deploy.md)."""
         loop = asyncio.get_running_loop()
+        sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET,
+                             socket.SOCK_DGRAM)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, GROUND_RCVBUF)
+            sock.bind((host, port))
+        except OSError:
+            sock.close()
+            raise
         _, monitor = await loop.create_datagram_endpoint(
             lambda: GcsMonitor(on_message, tlog, signing_key, f"ground port udp {host}:{port}"),
-            local_addr=(host, port))
+            sock=sock)
         return monitor
 
     async def connect(self, ports: Iterable[int], host: str,

@@ -97,3 +97,22 @@ async def test_upload_reaches_only_its_sysid_and_refusal_is_named(plans, two_veh
         got = two.download()
     assert [(it.seq, it.command, it.x, it.y) for it in got] == [
         (it.seq, it.command, it.x, it.y) for it in short]
+
+
+async def test_the_ground_port_asks_for_a_receive_buffer_for_the_whole_swarm() -> None:
+    """At N = 64 the default buffer lost tens of thousands of telemetry datagrams a flight."""
+    import socket
+    from pathlib import Path
+
+    from swarmctl.link import GROUND_RCVBUF, UdpTransport
+
+    monitor = await UdpTransport().listen(free_udp_port(), lambda msg, wall: None, None,
+                                          "127.0.0.1", None)
+    try:
+        sock = monitor.transport.get_extra_info("socket")
+        granted = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        cap = int(Path("/proc/sys/net/core/rmem_max").read_text())
+        assert granted >= min(GROUND_RCVBUF, cap)  # Linux reports twice what it granted
+        assert granted > 2 * 212_992 or cap <= 212_992, "more than the kernel's default"
+    finally:
+        monitor.close()
