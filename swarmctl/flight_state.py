@@ -32,6 +32,8 @@ ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 MISSION_STATE_COMPLETE = 5
 COPTER_MODES = mavutil.mode_mapping_bynumber(mavlink.MAV_TYPE_QUADROTOR)
 RTL_MODE = 6
+HDG_UNKNOWN = 65535
+"""GLOBAL_POSITION_INT.hdg when the sender does not know its heading."""
 GROUND_M = 0.3
 """Below this height above home a vehicle counts as on the ground."""
 MIN_RATE_WINDOW_S = 0.2
@@ -74,10 +76,15 @@ class VehicleState:
     gps_fix: int | None = None
     """GPS_RAW_INT.fix_type, last heard."""
     energy_j: float | None = None
+    heading_deg: float | None = None
+    """GLOBAL_POSITION_INT.hdg, last heard (None until one carries it: 65535 is unknown)."""
     current_seq: int = 0
     mission_complete: bool = False
     reached: dict[int, Reached] = field(default_factory=dict)
     track: list[TrackPoint] = field(default_factory=list)
+    battery_track: list[tuple[float, float]] = field(default_factory=list)
+    """(simulated s, remaining %) of each SYS_STATUS once the clock is known: flight.png's
+    battery panel."""
     ground_distance_m: float = 0.0
     failsafe: str | None = None
     took_off_s: float | None = None
@@ -151,6 +158,8 @@ class VehicleState:
             self.gps_fix = int(msg.fix_type)
         elif kind == "SYS_STATUS" and msg.battery_remaining >= 0:
             self.battery_pct = float(msg.battery_remaining)
+            if (sim := self.sim_now(wall)) is not None:
+                self.battery_track.append((sim, self.battery_pct))
         elif kind == "BATTERY_STATUS" and msg.energy_consumed >= 0:
             self.energy_j = msg.energy_consumed * 100.0
             self.battery_wall = wall
@@ -196,6 +205,8 @@ class VehicleState:
         e, n, _ = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, alt0, lat0, lon0, alt0)
         sim, up = msg.time_boot_ms / 1000.0, msg.relative_alt / 1000.0
         self.track.append(TrackPoint(sim, e, n, up))
+        if msg.hdg != HDG_UNKNOWN:
+            self.heading_deg = msg.hdg / 100.0
         if self._odometer is None:  # first heard on the ground, where it will return to
             self._odometer = Odometer((e, n), [self.waypoints[s] for s in sorted(self.waypoints)])
         if self.started:

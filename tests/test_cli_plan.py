@@ -196,3 +196,46 @@ def test_a_report_file_is_replaced_whole_or_not_at_all(tmp_path: Path) -> None:
     assert target.read_text() == "old\n" and sorted(tmp_path.iterdir()) == [target]
     replace_atomically(target, lambda tmp: tmp.write_text("new\n"))
     assert target.read_text() == "new\n" and sorted(tmp_path.iterdir()) == [target]
+
+
+def table_rows(text: str) -> list[list[str]]:
+    """The body rows of a rich table as cell texts (box-drawing lines and header left out)."""
+    return [[c.strip() for c in line.strip()[1:-1].split("│")]
+            for line in text.splitlines() if line.startswith("│")]
+
+
+def test_plan_table_has_one_row_per_target_in_visit_order(tmp_path: Path) -> None:
+    out = tmp_path / ("a-long-output-directory-name-" * 3)
+    res = subprocess.run([sys.executable, "-m", "swarmctl", "plan", "missions/demo.yaml",
+                          "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads((out / "plan.json").read_text())
+    rows = table_rows(res.stdout)
+    stops, legs = doc["stops"], doc["legs"]
+    assert [r[1] for r in rows] == [*doc["sequence"], "origin"]
+    assert [r[2] for r in rows] == ["origin", *doc["sequence"]]
+    for i, (row, stop, arrive, leave) in enumerate(zip(rows, stops, legs, legs[1:],
+                                                       strict=False), start=1):
+        assert row[0] == str(i)
+        assert float(row[3].replace(",", "")) == pytest.approx(arrive["distance_m"], abs=0.5)
+        assert float(row[5]) == pytest.approx(stop["task_gb"], abs=0.05)
+        assert float(row[6]) == pytest.approx(leave["t_q_s"], abs=0.05)
+        assert float(row[7]) == pytest.approx(stop["hover_s"], abs=0.05)
+    assert rows[-1][5:] == ["", "", ""]
+    # Piped, the paths are not wrapped: one line names all four files.
+    wrote = [line for line in res.stdout.splitlines() if line.startswith("wrote ")]
+    assert wrote == ["wrote " + ", ".join(str(out / f) for f in (
+        "plan.json", "route.png", "mission.plan", "mission.waypoints"))]
+
+
+def test_plan_json_is_plan_json_and_the_files(tmp_path: Path) -> None:
+    res = subprocess.run([sys.executable, "-m", "swarmctl", "plan", "missions/paper-w10.yaml",
+                          "--out", str(tmp_path), "--json"], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    files = doc.pop("files")
+    assert files == [str(tmp_path / f) for f in (
+        "plan.json", "route.png", "mission.plan", "mission.waypoints")]
+    assert doc == json.loads((tmp_path / "plan.json").read_text())
+    assert "warning" in res.stderr and not doc["flight_energy"]["feasible"]

@@ -93,3 +93,19 @@ def test_failsafe_text_and_uncommanded_rtl_are_failsafes() -> None:
     commanded.rtl_commanded = True
     commanded.feed(_msg(armed_rtl), wall=1.0)
     assert commanded.failsafe is None
+
+
+def _sys_status(remaining: int) -> mavlink.MAVLink_message:
+    return _msg(mavlink.MAVLink_sys_status_message(0, 0, 0, 500, 15000, 100, remaining,
+                                                   0, 0, 0, 0, 0, 0))
+
+
+def test_battery_history_is_dated_on_the_simulated_clock() -> None:
+    state = _state()
+    state.feed(_sys_status(100), wall=0.0)  # before any stamp: no clock to date it by
+    state.feed(_pos(10.0, 0, 0, 0), wall=100.0)
+    state.feed(_pos(60.0, 0, 0, 0), wall=100.5)
+    state.feed(_sys_status(97), wall=100.7)
+    state.feed(_sys_status(-1), wall=100.8)  # "unknown" is no sample
+    assert state.battery_track == [(pytest.approx(80.0), 97.0)]
+    assert state.battery_pct == 97.0

@@ -120,3 +120,14 @@ def test_beyond_the_oracle_the_long_search_is_the_reference_and_the_rest_say_why
 def test_an_unprofiled_model_is_a_user_error(tmp_path: Path) -> None:
     assert main(["eval", "--model", "resnet50", "--out", str(tmp_path)]) == 2
     assert main(["eval", "--model", "yolov5s-333", "--out", str(tmp_path)]) == 2
+
+
+def test_beyond_the_fixed_size_policies_the_search_gets_the_auto_policys_time(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """At N = 16 `swarmctl run --policy auto` flies mlp-set-rl, so `search` gets its time."""
+    rc = main(["eval", "--against", "gdm-set,mlp-set-rl,search", "--uavs", "16", "--model",
+               "yolov5s-640", "--states", "3", "--json", "--out", str(tmp_path)])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["search_budget_ms"] == pytest.approx(
+        report["methods"]["mlp-set-rl"]["decision_ms_median"])

@@ -175,3 +175,14 @@ def test_a_second_run_on_an_out_directory_in_use_is_refused(tmp_path: Path) -> N
     assert done.returncode == 2, done.stderr
     assert "another swarmctl run (pid 12345) is writing there" in " ".join(done.stderr.split())
     assert not (out / "plan.json").exists()
+
+
+@pytest.mark.slow
+def test_run_json_prints_the_report_alone_on_stdout(mission_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / ("an-output-directory-with-a-long-name-" * 2)
+    done = _run("run", str(mission_file), "--speedup", "200", "--no-dnn", "--out", str(out),
+                "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) == json.loads((out / "report.json").read_text())
+    # The summary went to stderr, each line whole though the stream is no terminal.
+    assert f"wrote {out}/: report.json, flight.tlog, flight.png and the plan" in done.stderr

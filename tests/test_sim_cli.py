@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import selectors
 import signal
 import socket
 import subprocess
@@ -139,3 +141,34 @@ def test_a_port_in_use_is_a_user_error():
         )
     assert done.returncode == 2
     assert "cannot open a vehicle's UDP port" in done.stderr
+
+
+def read_line(proc: subprocess.Popen[str], seconds: float) -> str:
+    """The process's next stdout line, or "" when none comes within `seconds`."""
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        return proc.stdout.readline() if sel.select(seconds) else ""
+
+
+def test_sim_json_names_the_ports_it_listens_on_then_what_was_flown():
+    listen, gcs_port = free_udp_port_block(2), free_udp_port()
+    with listener(gcs_port) as gcs:
+        proc = subprocess.Popen(
+            [SWARMCTL, "sim", "--vehicles", "2", "--json", "--listen-port", str(listen),
+             "--offboard-port", "0", "--gcs-port", str(gcs_port)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            ready = json.loads(read_line(proc, 10.0))
+            assert heartbeats(gcs, 5.0, {1, 2}) == {1, 2}
+        finally:
+            proc.send_signal(signal.SIGTERM)
+        stopped = json.loads(read_line(proc, 10.0))
+        rest, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert ready["event"] == "ready"
+    assert [(v["sysid"], v["listen"], v["sends_to"]) for v in ready["vehicles"]] == [
+        (i + 1, f"127.0.0.1:{listen + i}", [f"127.0.0.1:{gcs_port}"]) for i in range(2)]
+    assert stopped["event"] == "stopped" and not stopped["signed"]
+    assert [v["sysid"] for v in stopped["vehicles"]] == [1, 2]
+    assert {v["mode"] for v in stopped["vehicles"]} == {"STABILIZE"}
+    assert rest == "" and "flown" not in err  # stdout holds only the two objects

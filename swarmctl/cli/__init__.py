@@ -13,12 +13,12 @@ import pkgutil
 import sys
 
 import click
-from rich.console import Console
 from rich.markup import escape
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
-err_console = Console(stderr=True)
+err_console = make_console(stderr=True)
 
 
 @click.group(name="swarmctl", context_settings={"help_option_names": ["-h", "--help"]})

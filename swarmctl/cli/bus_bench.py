@@ -14,6 +14,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 CODEC_SIZES = (64 << 10, 1 << 20, 8 << 20)
@@ -199,7 +200,7 @@ def bus_bench(as_json: bool, only: tuple[str, ...], rounds: int, threads: int) -
         click.echo(json.dumps({s.key: {"rows": s.rows, "notes": s.notes} for s in sections},
                               indent=2))
         return
-    console = Console()
+    console = make_console()
     for section in sections:
         _print(section, console)
 

@@ -15,9 +15,9 @@ from contextlib import contextmanager
 from typing import Any
 
 import click
-from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 
@@ -78,7 +78,7 @@ def decision_bench(names: tuple[str, ...], states: int, repeats: int, seed: int,
         table.add_row(r["policy"], r["actor"], r["decoder"], f"{r['median_ms']:.3f}",
                       f"{r['p90_ms']:.3f}", f"{r['actor_ms']:.3f}", f"{r['rest_ms']:.3f}",
                       f"{r['actor_calls']:.2f}")
-    Console(width=max(Console().width, 100)).print(table)
+    make_console(min_width=100).print(table)
     click.echo("actor ms: the actor's forward calls in a decision; rest ms: the rest of it "
                "(the decoder's look-ahead, features and masks); both medians over the states.")
 

@@ -8,10 +8,10 @@ from typing import Any
 
 import click
 import numpy as np
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 ANY_SWARM = ("gdm-set", "mlp-set", "gdm-set-rl", "mlp-set-rl")
@@ -87,7 +87,8 @@ def parse_model(text: str) -> tuple[str, int]:
               help="DNN of the tasks, e.g. yolov5s-640, alexnet. [default: the policy's]")
 @click.option("--search-ms", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Budget per decision of `search` (search-100x: 100x it). [default: the "
-                   "GDM-MADDPG policy's median decision time in this run, else 2 ms]")
+                   "median decision time in this run of the policy `swarmctl run --policy "
+                   "auto` flies at this N, else 2 ms]")
 @click.option("--mission", type=click.Path(path_type=Path), default=None,
               help="Draw states from this mission's planned route instead of random routes.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
@@ -205,7 +206,8 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
 def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: int, seed: int,
            search_ms: float | None) -> tuple[dict[str, Any], float | None]:
     """Every wanted method's scores on one thread; the searches last, since their budget is
-    the GDM-MADDPG policy's measured decision time unless `search_ms` gives it."""
+    the measured decision time of the policy `swarmctl run --policy auto` flies at this N
+    (`_auto_policy`) unless `search_ms` gives it."""
     from policies.baselines import BASELINES, SearchPolicy
     from policies.evaluate import METHODS, score_states
     from policies.search import DEFAULT_BUDGET_S
@@ -218,11 +220,11 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
         searches = [m for m in wanted if m in SEARCHES]
         if not searches:
             return results, None
+        timed = _auto_policy(results, spec.n_uavs)
         if search_ms is not None:
             budget_s = search_ms / 1e3
-        elif "gdm-maddpg" in results:
-            budget_s = float(np.median(np.concatenate(
-                [r.decision_s for r in results["gdm-maddpg"]])))
+        elif timed is not None:
+            budget_s = float(np.median(np.concatenate([r.decision_s for r in results[timed]])))
         else:
             budget_s = DEFAULT_BUDGET_S
         factor = {"search": 1.0, "search-100x": 100.0}
@@ -230,6 +232,14 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
             {m: [lambda env, b=factor[m] * budget_s: SearchPolicy(env, b)] for m in searches},
             spec, states, seed))
     return {m: results[m] for m in METHODS if m in results}, budget_s
+
+
+def _auto_policy(results: dict[str, Any], n_uavs: int) -> str | None:
+    """The scored method `--policy auto` would decide with at this N: the fixed-size
+    GDM-MADDPG where one was trained for the swarm, else the any-swarm policy it takes."""
+    from swarmctl.dnn_run import any_swarm_policy
+
+    return next((m for m in ("gdm-maddpg", any_swarm_policy(n_uavs)) if m in results), None)
 
 
 def _print_table(report: dict[str, Any], summary: dict[str, Any], experts: dict[str, str],
@@ -251,7 +261,7 @@ def _print_table(report: dict[str, Any], summary: dict[str, Any], experts: dict[
                       f"{100 * s.gap_closed:.1f} %", f"{s.aoi_s:.4f}",
                       f"{100 * s.completion_rate:.1f} %", f"{s.decision_ms_median:.2f}",
                       str(s.seeds))
-    console = Console(width=max(Console().width, 150))
+    console = make_console(min_width=150)
     console.print(table)
     if report["search_budget_ms"] is not None:
         console.print(f"search: {report['search_budget_ms']:.2f} ms a decision, search-100x: "

@@ -9,8 +9,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
-from rich.console import Console
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 if TYPE_CHECKING:
@@ -79,7 +79,7 @@ def node(connect: str, ids: str, mavlink_listen: str, gcs: str, speedup: float,
                      signing_key, credentials, policy_key, models)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
     torch.set_num_threads(threads)  # a process entry point: its settings are its own
-    console = Console()
+    console = make_console()
     host = NodeHost(config)
     try:
         host.start()

@@ -14,9 +14,9 @@ from dataclasses import replace
 from typing import Any
 
 import click
-from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 MODELS = (("alexnet", 224), ("vgg16", 224), ("yolov5s", 640), ("yolov5s", 320))
@@ -190,7 +190,7 @@ def oracle(states: int, timing: int, steps: int, growth: str, as_json: bool) -> 
     if as_json:
         click.echo(json.dumps(result, indent=1))
         return
-    console = Console()
+    console = make_console()
     console.print(_timing_table(result["oracle_timing"]))
     if sizes:
         console.print(_growth_table(result["oracle_growth"]))

@@ -7,11 +7,12 @@ import time
 from pathlib import Path
 
 import click
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from swarmctl.cli.console import echo_json, make_console
 from swarmctl.errors import UserError
+from swarmctl.route import Route
 
 PAPER_SIZES = (10, 20, 30, 40, 50)
 LARGE = {200: (5, 3.0, 10), 1000: (3, 10.0, 3)}
@@ -25,11 +26,14 @@ LARGE = {200: (5, 3.0, 10), 1000: (3, 10.0, 3)}
               show_default=True, help="Directory for the four output files.")
 @click.option("--method", type=click.Choice(["randomized-greedy", "greedy", "reference", "best"]),
               default=None, help="Override the mission's planner.method.")
-def plan_cmd(file: Path, out: Path, method: str | None) -> None:
+@click.option("--json", "as_json", is_flag=True,
+              help="Print plan.json and the files written as one JSON object instead of the "
+              "table (warnings go to stderr).")
+def plan_cmd(file: Path, out: Path, method: str | None, as_json: bool) -> None:
     """Plan the route of mission FILE and write it for QGroundControl and MAVProxy."""
     from swarmctl.flight_energy import flight_energy
     from swarmctl.mission import load_mission
-    from swarmctl.plan_outputs import gain_pct, write_plan_outputs
+    from swarmctl.plan_outputs import gain_pct, plan_json, write_plan_outputs
     from swarmctl.planner.routes import plan
 
     mission = load_mission(file)
@@ -42,27 +46,44 @@ def plan_cmd(file: Path, out: Path, method: str | None) -> None:
         paths = write_plan_outputs(out, mission, route, greedy, planner_s, energy)
     except OSError as exc:
         raise UserError(f"{out}: cannot write the plan ({exc.strerror or exc})") from None
-    console = Console()
-    table = Table(title=escape(f"{mission.name}: {route.method}, seed {route.seed}"))
-    for col in ("#", "leg", "distance m", "t_next s", "t_q s", "hover s", "task GB"):
-        table.add_column(col, justify="right" if col != "leg" else "left")
-    sizes = {s.id: s for s in route.stops}
-    for i, leg in enumerate(route.legs, start=1):
-        stop = sizes.get(leg.from_id)
-        table.add_row(str(i), escape(f"{leg.from_id} -> {leg.to_id}"), f"{leg.distance_m:,.0f}",
-                      f"{leg.t_next_s:.1f}", f"{leg.t_q_s:.1f}",
-                      f"{stop.hover_s:.1f}" if stop else "0.0",
-                      f"{stop.task_gb:.1f}" if stop else "")
-    console.print(table)
-    console.print(
-        f"order: {' '.join(route.sequence)}\n"
-        f"F = {route.cost:,.1f}   distance = {route.distance_m / 1000:.3f} km   "
-        f"({planner_s * 1000:.1f} ms)\n"
-        f"greedy: F = {greedy.cost:,.1f}   distance = {greedy.distance_m / 1000:.3f} km   "
-        f"gain over greedy: {gain_pct(route, greedy):.1f} % in F", highlight=False, markup=False)
-    console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False, markup=False)
+    console = make_console(stderr=as_json)
+    if as_json:
+        echo_json({**plan_json(route, greedy, planner_s, energy),
+                   "files": [str(p) for p in paths]})
+    else:
+        console.print(visit_table(route))
+        console.print(
+            f"order: {' '.join(route.sequence)}\n"
+            f"F = {route.cost:,.1f}   distance = {route.distance_m / 1000:.3f} km   "
+            f"({planner_s * 1000:.1f} ms)\n"
+            f"greedy: F = {greedy.cost:,.1f}   distance = {greedy.distance_m / 1000:.3f} km   "
+            f"gain over greedy: {gain_pct(route, greedy):.1f} % in F", highlight=False,
+            markup=False)
+        console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False, markup=False)
     if (warning := energy.warning()) is not None:
         console.print("[yellow]warning[/]: " + escape(warning), highlight=False)
+
+
+def visit_table(route: Route) -> Table:
+    """One row per target in visit order: the leg that reaches it, then what it asks there
+    (its task, the time to process it, the hover that waits for that); a last row for the
+    way home. A leg's `t_q_s` belongs to the target it leaves, so it is read from the next
+    leg."""
+    table = Table(title=escape(f"{route.mission}: {route.method}, seed {route.seed}"),
+                  caption="distance, t_next: the leg from the previous stop (Eq. 8); "
+                  "t_q: time to process the target's data (Eq. 24); hover: the wait there "
+                  "so that it is processed when the next stop is reached")
+    for col in ("#", "target", "from", "distance m", "t_next s", "task GB", "t_q s", "hover s"):
+        table.add_column(col, justify="left" if col in ("target", "from") else "right")
+    for i, (stop, arrive, leave) in enumerate(
+            zip(route.stops, route.legs, route.legs[1:], strict=False), start=1):
+        table.add_row(str(i), escape(stop.id), escape(arrive.from_id),
+                      f"{arrive.distance_m:,.0f}", f"{arrive.t_next_s:.1f}",
+                      f"{stop.task_gb:.1f}", f"{leave.t_q_s:.1f}", f"{stop.hover_s:.1f}")
+    home = route.legs[-1]
+    table.add_row("", escape(home.to_id), escape(home.from_id), f"{home.distance_m:,.0f}",
+                  f"{home.t_next_s:.1f}", "", "", "")
+    return table
 
 
 @click.group("missions")
@@ -105,7 +126,7 @@ def generate(targets: int, seed: int, vehicles: int, name: str | None, out: Path
         out.write_text(text)
     except OSError as exc:
         raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
-    Console().print(f"wrote {out}: {targets} targets, seed {seed}", highlight=False)
+    make_console().print(f"wrote {out}: {targets} targets, seed {seed}", highlight=False)
 
 
 @click.command("planner")
@@ -133,7 +154,7 @@ def bench_planner(instances: int, sizes: str | None, reference_s: float, lkh_run
     if any(w < 2 for w in ws):
         raise UserError("--sizes: every W must be at least 2")
     rows = []
-    with Console(stderr=True).status("benchmarking") as status:
+    with make_console(stderr=True).status("benchmarking") as status:
         for w in ws:
             n, limit, runs = LARGE.get(w, (instances, reference_s, lkh_runs))
             status.update(f"W = {w}: {n} instances")
@@ -166,7 +187,7 @@ def bench_planner(instances: int, sizes: str | None, reference_s: float, lkh_run
                 f"{r.gap_distance_pct[m]:.2f}", f"{r.ms_per_plan[m]:.1f}",
                 f"{r.cpu_ms_per_plan[m]:.1f}", f"{r.time_vs_lkh[m]:.3f}",
                 end_section=m == names[-1])
-    Console().print(table)
+    make_console().print(table)
 
 
 def register(app: click.Group, bench: click.Group) -> None:

@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import click
-from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 DEFAULT_BUS_FILE = Path("out/run/bus.json")
@@ -88,7 +88,7 @@ def _print(acks: dict[int, Any], title: str, as_json: bool) -> None:
         table.add_column(col, justify="right")
     for vehicle, ack in sorted(acks.items()):
         table.add_row(str(vehicle), str(ack.running), ack.reason or "")
-    Console().print(table)
+    make_console().print(table)
 
 
 @click.group("policy")

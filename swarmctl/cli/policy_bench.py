@@ -8,8 +8,9 @@ import time
 from pathlib import Path
 
 import click
-from rich.console import Console
 from rich.table import Table
+
+from swarmctl.cli.console import make_console
 
 VARIANTS = (("mlp", 0), ("diffusion", 1), ("diffusion", 2), ("diffusion", 5), ("diffusion", 10))
 
@@ -83,7 +84,7 @@ def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bo
                       f"{100 * r['gap_closed']:.1f} %",
                       "-" if r["update_ms"] is None else f"{r['update_ms']:.1f}",
                       f"{r['decision_ms']:.3f}")
-    Console(width=max(Console().width, 90)).print(table)
+    make_console(min_width=90).print(table)
 
 
 def register(app: click.Group, bench: click.Group) -> None:

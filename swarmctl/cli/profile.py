@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
-from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 if TYPE_CHECKING:
@@ -23,7 +23,9 @@ if TYPE_CHECKING:
 @click.command("profile")
 @click.argument("model")
 @click.option("--input", "input_size", type=int, default=None,
-              help="Square input side in pixels (default: the model's own, e.g. 224, 640).")
+              help="Square input side in pixels (default: the model's nominal size, 640 for "
+              "yolov5s, 224 for alexnet and vgg16; `swarmctl run` runs the size of the "
+              "mission's bus.input_size, yolov5s at 320 in the demo).")
 @click.option("--json", "as_json", is_flag=True, help="Print the profile as one JSON object.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a PNG of FLOPs and output size per block.")
@@ -41,11 +43,11 @@ def profile(model: str, input_size: int | None, as_json: bool, plot: Path | None
         _plot(prof, plot)
     if write:
         path = write_profile(prof)
-        Console(stderr=True).print(f"wrote {path}", highlight=False)
+        make_console(stderr=True).print(f"wrote {path}", highlight=False)
     if as_json:
         click.echo(json.dumps(_as_dict(prof), indent=1))
     else:
-        Console().print(_table(prof))
+        make_console().print(_table(prof))
 
 
 def _as_dict(prof: ModelProfile) -> dict:

@@ -6,8 +6,8 @@ import signal
 from pathlib import Path
 
 import click
-from rich.console import Console
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 
@@ -43,7 +43,7 @@ def router(listen: str, credentials: Path | None) -> None:
         session = zenoh.open(config)
     except zenoh.ZError as exc:
         raise UserError(f"cannot start a zenoh router on {listen}: {exc}") from None
-    console = Console()
+    console = make_console()
     console.print(f"zenoh router {session.zid()} listening on {listen} (Ctrl-C stops it)",
                   highlight=False)
     try:

@@ -7,7 +7,6 @@ import contextlib
 import json
 import os
 import signal
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,6 +17,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from swarmctl.cli.console import echo_json, make_console
 from swarmctl.errors import UserError
 
 BENCH_MISSION = Path("missions/paper-w50.yaml")
@@ -65,11 +65,13 @@ def _terminate_as_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any = None) -> Any:
+async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any = None,
+               web_view: str | None = None) -> Any:
     """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up.
 
     With a DNN stage, every vehicle must be on the bus before the flight starts, and the
-    stage's summary joins the record."""
+    stage's summary joins the record. `web_view` ([HOST:]PORT) also serves the browser
+    view (swarmctl.view) on this loop until the flight ends."""
     from swarmctl.flight_run import execute
     from swarmctl.live_view import LiveView
 
@@ -92,7 +94,11 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
                 view.refresh()
             await asyncio.sleep(0.25)
 
+    web: Any = None
+
     def ready(controller: Any) -> None:
+        if web is not None:
+            web.follow(controller.record)
         view = LiveView(controller.record, console)
         view.__enter__()
         controller.notify = view.line
@@ -102,6 +108,11 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
 
     refresher = loop.create_task(refresh())
     try:
+        if web_view is not None:
+            from swarmctl.view.live import open_live_view
+
+            web = await open_live_view(web_view, dnn.stage if dnn is not None else None)
+            console.print(f"view: {web.url}", highlight=False, markup=False)
         hooks = []
         if dnn is not None:
             try:
@@ -115,6 +126,8 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
             record.dnn = dnn.stage.summary()
         return record
     finally:
+        if web is not None:
+            await web.close()
         refresher.cancel()
         for sig in STOP_SIGNALS:
             loop.remove_signal_handler(sig)
@@ -144,6 +157,9 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="Battery of the embedded vehicles, Wh (default: the vehicles' 100 Wh).")
 @click.option("--processes", is_flag=True,
               help="One OS process per vehicle (MAVLink endpoint + compute node).")
+@click.option("--ready-timeout", type=click.FloatRange(1.0, 3600.0), default=None,
+              metavar="S", help="With --processes: how long to wait for every vehicle process "
+              "to be ready (default: 60 s + 1 s per vehicle).")
 @click.option("--nodes", is_flag=True,
               help="Fly the vehicles that `swarmctl node` processes announce on the --connect "
               "router instead of starting any; every DNN stage runs on them (docs/deploy.md).")
@@ -162,7 +178,8 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               "--credentials). Peer-mode runs draw their own.")
 @click.option("--policy", default=None,
               help="Task-assignment policy: auto (the shipped GDM-MADDPG policy trained for "
-              "this N and DNN, else decoder-only, said on the terminal and in report.json), "
+              "this N and DNN, else the shipped any-swarm policy: gdm-set to N=12, mlp-set-rl "
+              "beyond; report.json names it), "
               "greedy, decoder-only, search, oracle, ..., default, or a checkpoint directory."
               "  [default: auto]")
 @click.option("--policy-key", type=click.Path(path_type=Path), default=None,
@@ -175,11 +192,19 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
               help="MAVLink 2 signing: the vehicles' key file (64 hex digits, chmod 600, as "
               "`swarmctl sim --signing-key`). Everything sent is signed, everything unsigned "
               "or wrongly signed is dropped; embedded vehicles get the key too.")
+@click.option("--view", "web_view", default=None, metavar="[HOST:]PORT",
+              help="Serve the live view in a browser on PORT (127.0.0.1 unless HOST is "
+              "named; read-only): docs/view.md.")
+@click.option("--json", "as_json", is_flag=True,
+              help="When the run ends, print report.json as one JSON object on stdout; the "
+              "live view and the summary go to stderr.")
 def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int | None,
             gcs_port: int | None, route_file: Path | None, battery_wh: float | None,
-            processes: bool, nodes: bool, nodes_timeout: float, mavlink_host: str,
+            processes: bool, ready_timeout: float | None, nodes: bool, nodes_timeout: float,
+            mavlink_host: str,
             connect: str | None, bus_credentials: Path | None, policy: str | None,
-            policy_key: Path | None, dnn: bool, force: bool, signing_key: Path | None) -> None:
+            policy_key: Path | None, dnn: bool, force: bool, signing_key: Path | None,
+            web_view: str | None, as_json: bool) -> None:
     """Plan mission FILE, upload it to every vehicle over MAVLink, fly it and report.
 
     Before any vehicle arms, every one must answer and be at its home spot, on the ground,
@@ -214,7 +239,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             write_plan_outputs(out, mission, route, plan(mission, "greedy"), planner_s, energy)
         except OSError as exc:
             raise UserError(f"{out}: cannot write ({exc.strerror or exc})") from None
-        console = Console()
+        console = make_console(stderr=as_json)
         if (warning := energy.warning()) is not None:
             console.print("[yellow]warning[/]: " + escape(warning), highlight=False)
         if processes and attach:
@@ -254,10 +279,12 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
                 console.print(line, highlight=False, markup=False)
             if processes:
                 opts = stack.enter_context(_vehicle_processes(mission, opts, stage,
-                                                              signing_key))
-            record = asyncio.run(_fly(mission, route, opts, console, stage))
+                                                              signing_key, ready_timeout))
+            record = asyncio.run(_fly(mission, route, opts, console, stage, web_view))
         report = write_outputs(out, record, speedup)
         _print_summary(console, mission.name, report, out)
+        if as_json:
+            echo_json(report)
     finally:
         lock.close()
     if report["outcome"]["exit_code"]:
@@ -319,24 +346,23 @@ def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]
 
 
 @contextlib.contextmanager
-def _vehicle_processes(mission: Any, opts: Any, dnn: Any,
-                       signing_key: Path | None) -> Iterator[Any]:
-    """Start one process per vehicle on free ports; yield the options that attach to them."""
+def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | None,
+                       ready_timeout: float | None) -> Iterator[Any]:
+    """Start one process per vehicle (`swarmctl.processes`); yield the options that attach
+    to them, on the ports picked once every vehicle was up."""
     from dataclasses import replace
 
-    from swarmctl.flight_run import PARKING_SPACING_M, free_udp_port_block
+    from swarmctl.flight_run import PARKING_SPACING_M
     from swarmctl.processes import FleetLayout, VehicleProcesses
     from vehicles_sim.bus.config import free_tcp_endpoint
     from vehicles_sim.params import battery_params
 
     n = mission.swarm.vehicles
-    base = opts.base_port or free_udp_port_block(n + 1, opts.host)
-    gcs = opts.gcs_port or base + n
     o = mission.origin
     layout = FleetLayout(
         run=dnn.spec.run if dnn else "no-dnn", vehicles=n, home=(o.lat, o.lon, o.alt_m),
-        spacing_m=PARKING_SPACING_M, speedup=opts.speedup, offboard_base_port=base,
-        gcs_port=gcs, hub=dnn.hub if dnn else free_tcp_endpoint(),
+        spacing_m=PARKING_SPACING_M, speedup=opts.speedup, offboard_base_port=opts.base_port,
+        gcs_port=opts.gcs_port, hub=dnn.hub if dnn else free_tcp_endpoint(),
         router=bool(dnn and dnn.opts.connect),
         model=mission.bus.model, input_size=mission.bus.input_size,
         policy_key=dnn.opts.policy_key if dnn else None,
@@ -344,8 +370,9 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any,
         signing_key=signing_key,
         params=tuple(f"{k}={v:g}" for k, v in battery_params(opts.battery_wh).items())
         if opts.battery_wh else ())
-    with VehicleProcesses(layout):
-        yield replace(opts, attach=True, base_port=base, gcs_port=gcs)
+    with VehicleProcesses(layout, ready_timeout) as procs:
+        click.echo(f"{n} vehicle processes ready in {procs.startup_s:.1f} s")
+        yield replace(opts, attach=True, base_port=procs.base_port, gcs_port=procs.gcs_port)
 
 
 def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:
@@ -389,7 +416,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
     mission = load_mission(mission_file)
     route = plan(mission)
     rows = []
-    with Console(stderr=True).status("flying") as status:
+    with make_console(stderr=True).status("flying") as status:
         for factor in factors:
             status.update(f"{mission.name} at speed-up {factor:g}")
             t0 = time.perf_counter()
@@ -425,7 +452,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
                       else "-", f"{r['upload_s']:.3f}", f"{r['planned_km']:.3f}",
                       f"{r['flown_km']:.3f}", f"{r['flown_over_planned']:.4f}",
                       "yes" if r["faithful"] else "no")
-    console = Console() if sys.stdout.isatty() else Console(width=120)
+    console = make_console()
     console.print(table)
     console.print(f"highest faithful speed-up: {best:g}" if best else "no speed-up was faithful",
                   highlight=False)

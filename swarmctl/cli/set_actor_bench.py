@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import click
-from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
 MLP = "mlp"
@@ -145,7 +145,7 @@ def set_actor_bench(runs: Path, uavs: str, model_name: str, states: int, seed: i
                       _pm(r["gain"], r["gain_ci95"]),
                       _pm(r["margin_vs_decoder_only"], r["margin_ci95"]),
                       _pm(r["vs_mlp"], r["vs_mlp_ci95"]), f"{r['decision_ms_median']:.2f}")
-    Console().print(table)
+    make_console().print(table)
 
 
 def register(app: click.Group, bench: click.Group) -> None:

@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import click
-from rich.console import Console
 from rich.table import Table
 
+from swarmctl.cli.console import echo_json_line, make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    from vehicles_sim.swarm import Swarm
 
 
 @click.command("sim")
@@ -35,9 +39,12 @@ from swarmctl.errors import UserError
 @click.option("--params-dir", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Parameter storage: vehicle N loads DIR/vehicleN.parm at start and "
               "writes it on every change and on MAV_CMD_PREFLIGHT_STORAGE.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Instead of the tables on stderr, one JSON object per line on stdout: "
+              "the vehicles and their ports once they listen, what each flew once stopped.")
 def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboard_port: int,
         gcs_port: int, listen_port: int, position_rate: float, params: tuple[str, ...],
-        signing_key: Path | None, params_dir: Path | None) -> None:
+        signing_key: Path | None, params_dir: Path | None, as_json: bool) -> None:
     """Run N simulated vehicles in this process until Ctrl-C or SIGTERM."""
     from vehicles_sim import runner
     from vehicles_sim.swarm import Swarm
@@ -51,34 +58,75 @@ def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboar
         swarm = Swarm(config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    console = Console(stderr=True)
 
     def ready() -> None:
-        table = Table(title=f"{vehicles} simulated vehicles at {speedup:g}x (Ctrl-C stops)")
-        for column in ("sysid", "listens on", "sends to", "home lat", "home lon"):
-            table.add_column(column)
-        for vehicle in swarm.vehicles:
-            host, port = vehicle.address or ("?", 0)
-            table.add_row(str(vehicle.sysid), f"{host}:{port}",
-                          " ".join(f"{h}:{p}" for h, p in vehicle.destinations),
-                          f"{vehicle.model.frame.lat0:.7f}", f"{vehicle.model.frame.lon0:.7f}")
-        console.print(table)
+        doc = _ready_doc(swarm, speedup)
+        if as_json:
+            echo_json_line(doc)
+        else:
+            make_console(stderr=True).print(_ready_table(doc))
 
     try:
         runner.run_until_signal(swarm, ready)
     except OSError as exc:
         raise UserError(f"cannot open a vehicle's UDP port (--listen-port {listen_port}): "
                         f"{exc.strerror or exc}") from None
-    summary = Table(title="flown")
-    signed = signing_key is not None
+    doc = _flown_doc(swarm, signed=signing_key is not None)
+    if as_json:
+        echo_json_line(doc)
+    else:
+        make_console(stderr=True).print(_flown_table(doc))
+
+
+def _ready_doc(swarm: Swarm, speedup: float) -> dict[str, Any]:
+    """The vehicles as they listen: what a ground station needs to reach each one."""
+    rows = []
+    for vehicle in swarm.vehicles:
+        host, port = vehicle.address or ("?", 0)
+        frame = vehicle.model.frame
+        rows.append({"sysid": vehicle.sysid, "listen": f"{host}:{port}",
+                     "sends_to": [f"{h}:{p}" for h, p in vehicle.destinations],
+                     "home": {"lat": round(frame.lat0, 8), "lon": round(frame.lon0, 8),
+                              "alt_m": frame.alt0}})
+    return {"event": "ready", "speedup": speedup, "vehicles": rows}
+
+
+def _ready_table(doc: dict[str, Any]) -> Table:
+    table = Table(title=f"{len(doc['vehicles'])} simulated vehicles at {doc['speedup']:g}x "
+                  "(Ctrl-C stops)")
+    for column in ("sysid", "listens on", "sends to", "home lat", "home lon"):
+        table.add_column(column)
+    for v in doc["vehicles"]:
+        table.add_row(str(v["sysid"]), v["listen"], " ".join(v["sends_to"]),
+                      f"{v['home']['lat']:.7f}", f"{v['home']['lon']:.7f}")
+    return table
+
+
+def _flown_doc(swarm: Swarm, signed: bool) -> dict[str, Any]:
+    """What each vehicle flew, read once the swarm stopped; with signing, the unsigned
+    frames each one dropped."""
+    rows = []
+    for r, vehicle in zip(swarm.reports(), swarm.vehicles, strict=True):
+        row = {"sysid": r.sysid, "mode": r.mode, "distance_m": round(r.distance_m, 2),
+               "energy_j": round(r.energy_j, 1), "battery_pct": round(r.battery_pct, 2),
+               "failsafe": r.failsafe}
+        if signed:
+            row["dropped_unsigned"] = vehicle.signing.dropped if vehicle.signing else 0
+        rows.append(row)
+    return {"event": "stopped", "signed": signed, "vehicles": rows}
+
+
+def _flown_table(doc: dict[str, Any]) -> Table:
+    table = Table(title="flown")
+    signed = doc["signed"]
     for column in ("sysid", "mode", "distance m", "energy kJ", "battery %", "failsafe",
                    *(("dropped unsigned",) if signed else ())):
-        summary.add_column(column)
-    for r, vehicle in zip(swarm.reports(), swarm.vehicles, strict=True):
-        dropped = (str(vehicle.signing.dropped if vehicle.signing else 0),) if signed else ()
-        summary.add_row(str(r.sysid), r.mode, f"{r.distance_m:.0f}", f"{r.energy_j / 1e3:.1f}",
-                        f"{r.battery_pct:.1f}", r.failsafe or "-", *dropped)
-    console.print(summary)
+        table.add_column(column)
+    for v in doc["vehicles"]:
+        table.add_row(str(v["sysid"]), v["mode"], f"{v['distance_m']:.0f}",
+                      f"{v['energy_j'] / 1e3:.1f}", f"{v['battery_pct']:.1f}",
+                      v["failsafe"] or "-", *((str(v["dropped_unsigned"]),) if signed else ()))
+    return table
 
 
 @click.command("sim")
@@ -102,7 +150,7 @@ def bench_sim(vehicles: int, seconds: float, rate: float, mavsdk_vehicles: int,
         raise UserError(f"--vehicles and --mavsdk-vehicles must be in 1..{MAX_SYSID}")
     if seconds <= 0 or not 0 < rate <= 50:
         raise UserError("--seconds must be positive and --rate in (0, 50] Hz")
-    console = Console(stderr=True)
+    console = make_console(stderr=True)
     with console.status(f"{vehicles} vehicles at 1x for {seconds:g} s ..."):
         load = simbench.run_load(vehicles, seconds, rate)
     with console.status("largest N that keeps real time ..."):
@@ -150,7 +198,7 @@ def bench_sim(vehicles: int, seconds: float, rate: float, mavsdk_vehicles: int,
     ]
     for row in rows:
         table.add_row(*row)
-    Console().print(table)
+    make_console().print(table)
 
 
 def register(app: click.Group, bench: click.Group) -> None:
