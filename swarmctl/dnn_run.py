@@ -95,7 +95,7 @@ def make_policy(name: str, env: Any) -> PolicyChoice:
     n_uavs = env.config.system.n_uavs
     (model, input_size), = env.config.models
     if name == DEFAULT_POLICY:
-        shipped = shipped_policy_for(n_uavs, model, input_size) or _any_swarm_policy(n_uavs)
+        shipped = shipped_policy_for(n_uavs, model, input_size) or any_swarm_policy(n_uavs)
         if shipped is None:
             return PolicyChoice(BASELINES[FALLBACK_POLICY](env), FALLBACK_POLICY,
                                 f"no shipped learned policy for N={n_uavs}, {model}@{input_size}"
@@ -119,7 +119,7 @@ def make_policy(name: str, env: Any) -> PolicyChoice:
     return PolicyChoice(load_policy(name, env), name)
 
 
-def _any_swarm_policy(n_uavs: int) -> str | None:
+def any_swarm_policy(n_uavs: int) -> str | None:
     """The shipped any-swarm policy `auto` takes at this N, or None if it is not installed."""
     from policies.checkpoint import resolve_policy_dir
     from policies.set_actor import is_set_policy, set_policy_exact_up_to
