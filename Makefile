@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv lint clean
+.PHONY: demo test venv browser lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -18,11 +18,20 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/swarmctl run missions/demo.yaml --out out/demo
 
-test: $(STAMP)
+# Debian's chromium for the browser test (Playwright cannot fetch its own builds here): as
+# root on Debian it is installed, elsewhere tests/test_view_browser.py skips and says why.
+browser:
+	@command -v chromium >/dev/null || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      chromium >/dev/null || echo "apt-get could not install chromium: the browser test will skip"; \
+	  else echo "no chromium, and not root on Debian: the browser test will skip"; fi; }
+
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check swarmctl vehicles_sim policies tests
+	$(BIN)/ruff check swarmctl vehicles_sim policies tests examples
 
 clean:
 	rm -rf out build *.egg-info

@@ -1,0 +1,40 @@
+"""`swarmctl view REPORT_DIR`: replay a finished run in the browser view."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from pathlib import Path
+
+import click
+
+
+async def _serve(directory: Path, listen: str, rate: float) -> None:
+    """Serve the replay until Ctrl-C; the page keeps the run's end once it is reached."""
+    from swarmctl.view.replay import Replay, read_run
+    from swarmctl.view.server import ViewServer, parse_address
+
+    host, port = parse_address(listen)
+    server = await ViewServer(Replay(read_run(directory), rate), host, port).start()
+    click.echo(f"view: {server.url} (replaying {directory}; Ctrl-C to stop)")
+    try:
+        await asyncio.Event().wait()
+    finally:
+        await server.close()
+
+
+@click.command("view")
+@click.argument("directory", type=click.Path(path_type=Path, file_okay=False, exists=True))
+@click.option("--listen", default="8080", show_default=True, metavar="[HOST:]PORT",
+              help="Where the view listens (127.0.0.1 unless HOST is named; read-only).")
+@click.option("--rate", type=click.FloatRange(0.1, 100.0), default=1.0, show_default=True,
+              help="Replay speed, times the run's own wall pace.")
+def view_cmd(directory: Path, listen: str, rate: float) -> None:
+    """Replay the run that `swarmctl run --out DIRECTORY` wrote (report.json, plan.json,
+    mission.plan, flight.tlog) in the browser view: docs/view.md."""
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(_serve(directory, listen, rate))
+
+
+def register(app: click.Group, bench: click.Group) -> None:
+    app.add_command(view_cmd)

@@ -1,0 +1,1 @@
+"""The live ground view in the browser: snapshot (pure), server, live and replay sources."""
