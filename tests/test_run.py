@@ -15,18 +15,10 @@ from pymavlink import mavutil
 
 from swarmctl.flight_energy import DEFAULT_BATTERY_WH
 from tests.conftest import free_udp_port, free_udp_port_block
+from tests.mission_texts import two_vehicles
 
 SWARMCTL = [sys.executable, "-m", "swarmctl"]
-MISSION = """\
-name: cli-small
-origin: {lat: 47.397742, lon: 8.545594}
-altitude_m: 20
-speed_mps: 20
-swarm: {vehicles: 2, formation: line, spacing_m: 10}
-targets:
-  - {id: A, east_m: 300.0, north_m: 0.0, task_gb: 2.0}
-  - {id: B, east_m: 300.0, north_m: 300.0, task_gb: 1.0}
-"""
+MISSION = two_vehicles("cli-small")
 
 
 def _run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:

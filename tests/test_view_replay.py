@@ -14,19 +14,11 @@ import pytest
 
 from swarmctl.view.replay import Replay, read_run
 from tests.conftest import free_tcp_port
+from tests.mission_texts import two_vehicles
 
 pytestmark = pytest.mark.slow
 
-MISSION = """\
-name: replayed
-origin: {lat: 47.397742, lon: 8.545594}
-altitude_m: 20
-speed_mps: 20
-swarm: {vehicles: 2, formation: line, spacing_m: 10}
-targets:
-  - {id: A, east_m: 300.0, north_m: 0.0, task_gb: 2.0}
-  - {id: B, east_m: 300.0, north_m: 300.0, task_gb: 1.0}
-"""
+MISSION = two_vehicles("replayed")
 
 
 @pytest.fixture(scope="module")

@@ -15,17 +15,9 @@ from swarmctl.mission_builder import build_missions
 from swarmctl.route import Route, Stop
 from swarmctl.vehicle_missions import upload_plans
 from swarmctl.view.snapshot import RunState, snapshot
+from tests.mission_texts import two_vehicles
 
-MISSION = """\
-name: view <b>small</b> & co
-origin: {lat: 47.397742, lon: 8.545594}
-altitude_m: 20
-speed_mps: 20
-swarm: {vehicles: 2, formation: line, spacing_m: 10}
-targets:
-  - {id: A, east_m: 300.0, north_m: 0.0, task_gb: 2.0}
-  - {id: B, east_m: 300.0, north_m: 300.0, task_gb: 1.0}
-"""
+MISSION = two_vehicles("view <b>small</b> & co")
 AUTO = 3
 """ArduCopter's AUTO custom mode."""
 
