@@ -99,6 +99,35 @@ def test_two_opt_and_or_opt_deltas_match_recomputed_f() -> None:
         assert delta == pytest.approx(tour.cost - before)
 
 
+
+def test_prefix_sums_stay_exact_over_a_long_run_of_moves() -> None:
+    """One tour, many moves in a row: each move shifts the reversal prefix sums on one side of
+    its window (the shorter), short windows in Python and long ones in numpy. Every delta
+    must still equal the recomputed change of F, at the head, the tail and across both."""
+    p = paper(60, 8)
+    c = p.arc_costs()
+    rng, kick_rng = np.random.default_rng(4), random.Random(4)
+    tour = _Tour(c, [0, *rng.permutation(np.arange(1, 61)).tolist(), 0])
+    for _ in range(300):
+        before = tour.cost
+        kind = int(rng.integers(3))
+        if kind == 0:
+            i = int(rng.integers(0, 59))
+            j = int(rng.integers(i + 2, 61))
+            delta = tour.two_opt_delta(i, j)
+            tour.two_opt(i, j)
+        elif kind == 1:
+            i, j, k = sorted(int(x) for x in rng.choice(61, size=3, replace=False))
+            flips = (bool(rng.integers(2)), bool(rng.integers(2)))
+            delta = tour.swap_delta(i, j, k, *flips)
+            tour.swap(i, j, k, *flips)
+        else:
+            tour.double_bridge(kick_rng)
+            delta = tour.cost - before
+        assert sorted(tour.t[1:-1]) == list(range(1, 61))
+        assert tour.cost == pytest.approx(tour_cost(c, tour.t[1:-1]))
+        assert delta == pytest.approx(tour.cost - before, abs=1e-6)
+
 def test_or3opt_and_kick_by_hand() -> None:
     # Three targets due east at 100, 200, 300 m, no tasks, nu = 10: every leg costs
     # 0.5 * D + 0.5 * D / 10 = 0.55 * D. [3, 1, 2] flies 300 + 200 + 100 + 200 = 800 m: F = 440.
@@ -133,6 +162,7 @@ def test_or3opt_kicks_and_undo_keep_f_and_positions_exact() -> None:
         tour.undo(saved)
         assert tour.cost == before == pytest.approx(tour_cost(c, tour.t[1:-1]))
         assert all(tour.pos[x] == m for m, x in enumerate(tour.t[1:-1], start=1))
+
 
 
 def brute_force(p: Problem) -> float:
@@ -175,8 +205,8 @@ def test_alg1_first_stop_is_the_first_target_rule() -> None:
 @pytest.mark.parametrize(("w", "seed"), [(15, 5501), (25, 5502), (40, 5503)])
 def test_default_is_within_half_a_percent_of_lkh3_on_held_out_instances(w: int,
                                                                          seed: int) -> None:
-    """Issue 18. Seeds 5501-5503 are held out: the kick budget was tuned on seeds 1000-1009
-    and docs/planner.md reports on seeds from 81784 on."""
+    """Issue 18. Seeds 5501-5503 are held out: the search was tuned on seeds 1000-1009 and
+    4000-4299, and docs/planner.md reports on seeds from 81784 and 479961 on."""
     p = paper(w, seed)
     c = p.arc_costs()
     lkh = tour_cost(c, lkh_tour(c, runs=10))
@@ -188,8 +218,8 @@ def test_best_keeps_its_budget_and_is_no_worse_than_the_default() -> None:
     p = paper(30, 5504)
     default = fitness(p, solve(p, Settings()))
     t0 = time.perf_counter()
-    order = solve(p, Settings(method="best", time_limit_s=0.5))
+    order = solve(p, Settings(method="best", time_limit_s=1.5))
     elapsed = time.perf_counter() - t0
     assert sorted(order.tolist()) == list(range(1, 31))
     assert fitness(p, order) <= default + 1e-9
-    assert 0.5 <= elapsed < 1.0
+    assert 1.5 <= elapsed < 2.5

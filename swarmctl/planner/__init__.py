@@ -19,6 +19,8 @@ from swarmctl.planner.refine import refine
 
 KICKS = (150, 3000)
 """Fewest and most kicks of the default refinement; in between W^3 / 800 (`default_kicks`)."""
+SMALL = (50, 450)
+"""Below 50 targets, which have no time target, 450 kicks: 150 left W = 40 stuck (docs)."""
 KICK_WORK = 1_500_000
 """Kicks times W at most: a kick costs more on a longer tour, and this keeps W = 1000 < 3 s."""
 UNLIMITED = 1 << 62
@@ -28,11 +30,15 @@ UNLIMITED = 1 << 62
 def default_kicks(targets: int) -> int:
     """Iterated-local-search kicks of the default planner for W targets.
 
-    The floor keeps small tours reliable and W = 50 near 100 ms; W^3 / 800 then grows quickly,
-    to 3000 at W = 134-500, and KICK_WORK bounds the time beyond (docs/planner.md).
+    The floor keeps W = 50 near its 100 ms target, smaller tours get more; W^3 / 800 then
+    grows quickly, to 3000 at W = 134-500, and KICK_WORK bounds the time beyond
+    (docs/planner.md).
     """
     low, high = KICKS
-    return min(high, KICK_WORK // max(targets, 1), max(low, targets**3 // 800))
+    below, small = SMALL
+    if targets < below:
+        return small
+    return min(high, KICK_WORK // targets, max(low, targets**3 // 800))
 
 
 @dataclass(frozen=True)

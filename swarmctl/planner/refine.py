@@ -48,8 +48,9 @@ class _Tour:
         self.t = nodes
         self.pos = [0] * len(nodes)
         self.cost = sum(self.c[u][v] for u, v in zip(nodes[:-1], nodes[1:], strict=True))
-        self.asym = np.zeros(len(nodes))
-        """asym[m]: sum of flip over legs 0..m-1, so any reversal is re-costed in O(1)."""
+        self.asym = [0.0] * len(nodes)
+        """asym[m] - asym[l]: sum of flip over legs l..m-1, so any reversal is re-costed in O(1).
+        Only differences are used, so a move may shift either side of its window (`reindex`)."""
         self.lo, self.hi = 1, len(nodes) - 2
         """The window of positions changed since `mark`: all that `undo` has to restore."""
         self.reindex(1, len(nodes) - 2)
@@ -57,8 +58,9 @@ class _Tour:
     def reindex(self, lo: int, hi: int) -> None:
         """Refresh positions lo..hi and the prefix sums after positions lo..hi changed.
 
-        Legs outside the window are unchanged, so later prefix sums only shift by a constant.
-        Short windows (most moves) are cheaper in plain Python than through numpy.
+        Legs outside the window are unchanged, so the prefix sums on one side of it only move
+        by a constant: the shorter side is shifted. A list, not an array, because moves read
+        single entries; short windows (most moves) are re-summed in plain Python.
         """
         t, pos, asym = self.t, self.pos, self.asym
         self.lo, self.hi = min(self.lo, lo), max(self.hi, hi)
@@ -66,15 +68,22 @@ class _Tour:
             pos[t[p]] = p
         old = asym[hi + 1]
         if hi - lo < SHORT_WINDOW:
-            c, acc = self.c, float(asym[lo - 1])
+            c, acc = self.c, asym[lo - 1]
             for m in range(lo - 1, hi + 1):
                 u, v = t[m], t[m + 1]
                 acc += c[v][u] - c[u][v]
                 asym[m + 1] = acc
         else:
             window = np.asarray(t[lo - 1 : hi + 2])
-            asym[lo : hi + 2] = asym[lo - 1] + np.cumsum(self.flip[window[:-1], window[1:]])
-        asym[hi + 2 :] += asym[hi + 1] - old
+            steps = np.cumsum(self.flip[window[:-1], window[1:]]) + asym[lo - 1]
+            asym[lo : hi + 2] = steps.tolist()
+        shift = asym[hi + 1] - old
+        if not shift:
+            return
+        if hi + 2 <= len(asym) - hi - 2:
+            asym[: hi + 2] = [x - shift for x in asym[: hi + 2]]
+        else:
+            asym[hi + 2 :] = [x + shift for x in asym[hi + 2 :]]
 
     def two_opt_delta(self, i: int, j: int) -> float:
         """Change of F when positions i+1..j are reversed (0 <= i, i+2 <= j <= len-2)."""
