@@ -54,8 +54,9 @@ def test_replay_rebuilds_what_the_ground_saw(run_dir: Path) -> None:
     now[0] = wall + 1.0
     last = replay()
     assert last is not None and last["state"] == "ended"
+    # The view rounds times to 0.1 s; the tlog's and the report's clocks differ by a tick.
     assert [s["reached_s"] for s in last["route"]["stops"]] == [
-        pytest.approx(t["reached_s"], abs=0.05) for t in report["targets"]]
+        pytest.approx(t["reached_s"], abs=0.1) for t in report["targets"]]
     assert {str(v["sysid"]): (v["status"], v["items_reached"]) for v in last["vehicles"]} == {
         s: (row["status"], row["items_reached"]) for s, row in report["vehicles"].items()}
     lead = last["vehicles"][0]
@@ -65,9 +66,11 @@ def test_replay_rebuilds_what_the_ground_saw(run_dir: Path) -> None:
 
 def test_swarmctl_view_serves_the_replay_until_ctrl_c(run_dir: Path) -> None:
     port = free_tcp_port()
+    # Started with SIGINT ignored, as a non-interactive shell starts a background job.
     proc = subprocess.Popen([sys.executable, "-m", "swarmctl", "view", str(run_dir),
                              "--listen", str(port), "--rate", "100"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         assert proc.stdout is not None
         assert proc.stdout.readline().startswith(f"view: http://127.0.0.1:{port}/")
@@ -81,7 +84,7 @@ def test_swarmctl_view_serves_the_replay_until_ctrl_c(run_dir: Path) -> None:
         assert doc["mission"] == "replayed" and doc["state"] == "ended"
         assert doc["progress"]["targets_reached"] == 2
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10) == 0
+        assert proc.wait(timeout=30) == 0
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -4,22 +4,33 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import signal
 from pathlib import Path
 
 import click
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
 
 async def _serve(directory: Path, listen: str, rate: float) -> None:
-    """Serve the replay until Ctrl-C; the page keeps the run's end once it is reached."""
+    """Serve the replay until Ctrl-C or SIGTERM; the page keeps the run's end once it is
+    reached. The loop's own handlers catch both, so a view started with SIGINT ignored (a
+    non-interactive shell's background job) still stops on Ctrl-C."""
     from swarmctl.view.replay import Replay, read_run
     from swarmctl.view.server import ViewServer, parse_address
 
     host, port = parse_address(listen)
     server = await ViewServer(Replay(read_run(directory), rate), host, port).start()
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in STOP_SIGNALS:
+        loop.add_signal_handler(sig, stop.set)
     click.echo(f"view: {server.url} (replaying {directory}; Ctrl-C to stop)")
     try:
-        await asyncio.Event().wait()
+        await stop.wait()
     finally:
+        for sig in STOP_SIGNALS:
+            loop.remove_signal_handler(sig)
         await server.close()
 
 
