@@ -88,6 +88,12 @@ def t_975(df: int) -> float:
     return T_975[df - 1] if df <= len(T_975) else 1.96 + 2.4 / df
 
 
+def t_interval(values: np.ndarray) -> tuple[float, float]:
+    """Student t 95 % interval of the mean of `values` (one per training seed, at least 2)."""
+    half = t_975(len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
+    return float(values.mean() - half), float(values.mean() + half)
+
+
 @dataclass(frozen=True)
 class Summary:
     utility: float
@@ -141,10 +147,6 @@ def summarise(results: Mapping[str, list[Scores]], seed: int = 0, resamples: int
 
     def ratios(runs: list[Scores]) -> np.ndarray:
         return np.array([r.utility.mean() / ref_mean for r in runs])
-
-    def t_interval(values: np.ndarray) -> tuple[float, float]:
-        half = t_975(len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
-        return float(values.mean() - half), float(values.mean() + half)
 
     def quantiles(boot: np.ndarray) -> tuple[float, float]:
         return float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))

@@ -53,7 +53,7 @@ def measure(configs: dict[str, list[Path]], n_uavs: int, model: tuple[str, int],
     import numpy as np
 
     from policies.baselines import BASELINES
-    from policies.evaluate import score_states, t_975
+    from policies.evaluate import score_states, t_interval
     from policies.oracle import ORACLE_MAX_UAVS
     from policies.set_actor import load_set_policy
     from policies.train import EnvSpec
@@ -71,10 +71,7 @@ def measure(configs: dict[str, list[Path]], n_uavs: int, model: tuple[str, int],
     base = float(results["decoder-only"][0].utility.mean())
 
     def interval(values: np.ndarray) -> list[float]:
-        if len(values) < 2:
-            return [float("nan")] * 2
-        half = t_975(len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
-        return [float(values.mean() - half), float(values.mean() + half)]
+        return list(t_interval(values)) if len(values) > 1 else [float("nan")] * 2
 
     mlp = [r.utility.mean() for r in results[MLP]]
     rows = []
