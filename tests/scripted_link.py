@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.flight_energy import DEFAULT_BATTERY_WH
+from swarmctl.flight_run import PARKING_SPACING_M
 from swarmctl.geo import enu_to_geodetic
 from swarmctl.mission import Mission
 from swarmctl.mission_items import (
@@ -40,8 +41,6 @@ CURRENT_TICKS = 25
 """MISSION_CURRENT goes out when the current item changes and every this many ticks (0.5 s
 wall), positions every tick, as a real vehicle streams them at 1 and 20 Hz: the mission's
 end is heard after the landing, not with it."""
-PARKING_SPACING_M = 5.0
-"""Vehicle i stands this far east of the one before, as the embedded vehicles do."""
 FAILSAFE_TEXT = "Failsafe: battery, returning to launch"
 STABILIZE, AUTO, RTL = 0, 3, 6
 """ArduCopter's custom modes."""

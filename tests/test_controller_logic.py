@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import pytest
-from scripted_link import FAILSAFE_TEXT, PARKING_SPACING_M, Script, ScriptedTransport
+from scripted_link import FAILSAFE_TEXT, Script, ScriptedTransport
 
 from swarmctl.controller import (
     Controller,
@@ -22,6 +22,7 @@ from swarmctl.controller import (
     TargetReached,
 )
 from swarmctl.flight_energy import flight_energy
+from swarmctl.flight_run import PARKING_SPACING_M
 from swarmctl.mission import parse_mission
 from swarmctl.mission_builder import build_missions
 from swarmctl.outcome import HELD

@@ -220,10 +220,9 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
         searches = [m for m in wanted if m in SEARCHES]
         if not searches:
             return results, None
-        timed = _auto_policy(results, spec.n_uavs)
         if search_ms is not None:
             budget_s = search_ms / 1e3
-        elif timed is not None:
+        elif (timed := _auto_policy(results, spec.n_uavs)) is not None:
             budget_s = float(np.median(np.concatenate([r.decision_s for r in results[timed]])))
         else:
             budget_s = DEFAULT_BUDGET_S
@@ -239,7 +238,10 @@ def _auto_policy(results: dict[str, Any], n_uavs: int) -> str | None:
     GDM-MADDPG where one was trained for the swarm, else the any-swarm policy it takes."""
     from swarmctl.dnn_run import any_swarm_policy
 
-    return next((m for m in ("gdm-maddpg", any_swarm_policy(n_uavs)) if m in results), None)
+    if "gdm-maddpg" in results:
+        return "gdm-maddpg"
+    chosen = any_swarm_policy(n_uavs)
+    return chosen if chosen in results else None
 
 
 def _print_table(report: dict[str, Any], summary: dict[str, Any], experts: dict[str, str],

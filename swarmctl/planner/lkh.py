@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmctl.planner.fitness import tour_cost
+
 SCALE_TO = 1_000_000
 """Largest arc after scaling: fine rounding, and 100x that still fits LKH-3's int costs."""
 
@@ -26,7 +28,7 @@ def lkh_tour(costs: np.ndarray, runs: int) -> np.ndarray:
     n = costs.shape[0]
     if n <= 3:  # elkai needs 3 nodes; with 1 or 2 targets there is at most one other order
         orders = [np.arange(1, n, dtype=np.int64), np.arange(n - 1, 0, -1, dtype=np.int64)]
-        return min(orders, key=lambda o: costs[np.r_[0, o], np.r_[o, 0]].sum())
+        return min(orders, key=lambda o: tour_cost(costs, o))
     top = float(costs.max())
     matrix = np.rint(costs * (SCALE_TO / top if top > 0 else 1.0)).astype(np.int64)
     np.fill_diagonal(matrix, 0)
