@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from swarmctl.controller import FlightRecord
 from swarmctl.flight_state import VehicleState
+from swarmctl.route_plot import tour_km
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -31,9 +32,9 @@ def _zero(record: FlightRecord) -> float:
     return track[0].sim_s if track else 0.0
 
 
-def _minutes(record: FlightRecord, sysid: int, sim_s: float) -> float:
-    """A vehicle's simulated time as minutes from the start on the leader's clock."""
-    return (sim_s + record.clock_offsets_s.get(sysid, 0.0) - _zero(record)) / 60.0
+def _minutes(record: FlightRecord, sysid: int, sim_s: float, zero: float) -> float:
+    """A vehicle's simulated time as minutes from `zero` (`_zero`) on the leader's clock."""
+    return (sim_s + record.clock_offsets_s.get(sysid, 0.0) - zero) / 60.0
 
 
 def _label(record: FlightRecord, sysid: int, state: VehicleState) -> str:
@@ -50,8 +51,7 @@ def _order(record: FlightRecord) -> list[int]:
 
 def _map(ax: Axes, record: FlightRecord, colours: dict[int, str]) -> None:
     route = record.route
-    east = [0.0, *(s.east_m / 1000 for s in route.stops), 0.0]
-    north = [0.0, *(s.north_m / 1000 for s in route.stops), 0.0]
+    east, north = (list(axis) for axis in zip(*tour_km(route), strict=True))
     ax.plot(east, north, "-", color="0.6", lw=6, alpha=0.35, solid_capstyle="round",
             zorder=1, label=f"planned route ({route.distance_m / 1000:.2f} km)")
     for sysid in _order(record):
@@ -77,14 +77,15 @@ def _map(ax: Axes, record: FlightRecord, colours: dict[int, str]) -> None:
 
 
 def _altitude(ax: Axes, record: FlightRecord, colours: dict[int, str]) -> None:
+    zero = _zero(record)
     for sysid in _order(record):
         pts = record.states[sysid].track
-        ax.plot([_minutes(record, sysid, p.sim_s) for p in pts], [p.up_m for p in pts], "-",
+        ax.plot([_minutes(record, sysid, p.sim_s, zero) for p in pts], [p.up_m for p in pts], "-",
                 color=colours[sysid], lw=1.4 if sysid == record.leader else 0.8)
     labelled = len(record.targets) <= LABELLED_TARGETS
     visit = {s.id: i for i, s in enumerate(record.route.stops, start=1)}
     for target in record.targets:
-        t = _minutes(record, record.leader, target.sim_s)
+        t = _minutes(record, record.leader, target.sim_s, zero)
         ax.axvline(t, color="0.5", lw=0.5, ls=":", zorder=0)
         if labelled:
             ax.annotate(str(visit.get(target.target_id, "?")), (t, 1.0),
@@ -96,9 +97,10 @@ def _altitude(ax: Axes, record: FlightRecord, colours: dict[int, str]) -> None:
 
 
 def _battery(ax: Axes, record: FlightRecord, colours: dict[int, str]) -> None:
+    zero = _zero(record)
     for sysid in _order(record):
         samples = record.states[sysid].battery_track
-        ax.plot([_minutes(record, sysid, t) for t, _ in samples], [pct for _, pct in samples],
+        ax.plot([_minutes(record, sysid, t, zero) for t, _ in samples], [pct for _, pct in samples],
                 "-", color=colours[sysid], lw=1.4 if sysid == record.leader else 0.8)
     ax.set_ylabel("battery (%)")
     ax.set_xlabel("simulated time from the start (min)")

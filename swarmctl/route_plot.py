@@ -39,7 +39,7 @@ def marker_area(task_gb: float, scale: float) -> float:
     return (10.0 + MARKER_AREA_PER_GB * task_gb) * scale
 
 
-def _tour_km(route: Route) -> list[tuple[float, float]]:
+def tour_km(route: Route) -> list[tuple[float, float]]:
     """Home, the stops in visit order, home again: (east, north) in km."""
     stops = [(s.east_m / 1000, s.north_m / 1000) for s in route.stops]
     return [(0.0, 0.0), *stops, (0.0, 0.0)]
@@ -59,7 +59,7 @@ def _arrows(ax: Axes, points: list[tuple[float, float]], size: float) -> None:
 
 
 def _draw(ax: Axes, route: Route, title: str) -> None:
-    points = _tour_km(route)
+    points = tour_km(route)
     w = len(route.stops)
     scale = marker_scale(w)
     ax.scatter([p[0] for p in points[1:-1]], [p[1] for p in points[1:-1]],
@@ -105,7 +105,7 @@ def _legend(fig: Figure, targets: int) -> None:
 def _aspect(route: Route) -> float:
     """Height over width of the tour's extent (within 0.5..1.5), so the figure is as tall as
     its equal-aspect panels need and no taller."""
-    points = _tour_km(route)
+    points = tour_km(route)
     width = max(p[0] for p in points) - min(p[0] for p in points)
     height = max(p[1] for p in points) - min(p[1] for p in points)
     return min(1.5, max(0.5, height / width)) if width > 0 else 1.0

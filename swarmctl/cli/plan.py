@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -163,7 +162,7 @@ def bench_planner(instances: int, sizes: str | None, reference_s: float, lkh_run
             except ImportError as exc:
                 raise UserError(str(exc)) from None
     if as_json:
-        click.echo(json.dumps([asdict(r) for r in rows], indent=2))
+        echo_json([asdict(r) for r in rows])
         return
     table = Table(title="swarmctl bench planner: F against LKH-3 (best of `runs`) on the paper's"
                   " instances; s: budget of best and reference; ms, CPU ms and / LKH per plan",

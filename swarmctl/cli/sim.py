@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import echo_json_line, make_console
+from swarmctl.cli.console import echo_json, echo_json_line, make_console
 from swarmctl.errors import UserError
 
 if TYPE_CHECKING:
@@ -175,7 +174,7 @@ def bench_sim(vehicles: int, seconds: float, rate: float, mavsdk_vehicles: int,
         "mavsdk_upload_50_max_ms": round(max(uploads) * 1e3, 1),
     }
     if as_json:
-        click.echo(json.dumps(result, indent=2))
+        echo_json(result)
         return
     table = Table(title="bench sim (1x, one process, one asyncio loop)")
     table.add_column("measure")

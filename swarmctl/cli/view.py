@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import signal
 from pathlib import Path
 
 import click
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+from swarmctl.cli.run import STOP_SIGNALS
 
 
 async def _serve(directory: Path, listen: str, rate: float) -> None:

@@ -26,6 +26,7 @@ from typing import Any
 from aiohttp import web
 
 from swarmctl.errors import UserError
+from vehicles_sim.bus.nodes import format_address
 
 Source = Callable[[], dict[str, Any] | None]
 """The newest snapshot, or None before there is one."""
@@ -85,8 +86,7 @@ class ViewServer:
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return f"http://{format_address(self.host, self.port)}/"
 
     async def start(self) -> ViewServer:
         """Bind (a UserError when the port is taken) and start pushing."""

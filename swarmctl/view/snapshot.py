@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from swarmctl.controller import FlightRecord, Outcome
+from swarmctl.controller import ControllerConfig, FlightRecord, Outcome
 from swarmctl.flight_state import TrackPoint, VehicleState
 from swarmctl.route import Route
 from swarmctl.vehicle_missions import UploadPlan
@@ -26,7 +26,7 @@ TRACK_BUDGET = 3000
 of 64 vehicles, 200 targets and 400 tasks stays under 200 KiB."""
 STALE_S = 1.5
 """Wall seconds without MAVLink after which a vehicle's link shows as stale."""
-SILENCE_S = 5.0
+SILENCE_S = ControllerConfig.silence_timeout_s
 """Wall seconds without MAVLink after which a vehicle shows as lost: the controller's own
 `silence_timeout_s`, so the view says lost no later than the report will."""
 
