@@ -147,15 +147,15 @@ def run_one(vehicles: int, speedup: float, work: Path, timeout_s: float) -> Row:
     mission, out = work / f"procs{vehicles}.yaml", work / f"out{vehicles}"
     mission.write_text(MISSION.format(n=vehicles))
     t0 = time.perf_counter()
-    with (work / f"stderr{vehicles}.log").open("w") as err:
+    with (work / f"stdout{vehicles}.log").open("w") as stdout:
         proc = subprocess.Popen(
             [sys.executable, "-m", "swarmctl", "run", str(mission), "--processes",
              "--speedup", f"{speedup:g}", "--out", str(out)],
-            stdout=subprocess.PIPE, stderr=err, text=True,
+            stdout=stdout, stderr=subprocess.PIPE, text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"})  # its lines as they are printed
         startup: list[float] = []
         reader = threading.Thread(target=_read_startup, daemon=True,
-                                  args=(proc, startup, work / f"stdout{vehicles}.log"))
+                                  args=(proc, startup, work / f"stderr{vehicles}.log"))
         reader.start()
         sampler = Sampler(proc.pid)
         deadline = time.monotonic() + timeout_s
@@ -184,10 +184,11 @@ def run_one(vehicles: int, speedup: float, work: Path, timeout_s: float) -> Row:
 
 
 def _read_startup(proc: subprocess.Popen[str], startup: list[float], log: Path) -> None:
-    """Take the run's 'N vehicle processes ready in X s' line; copy every line to `log`."""
-    assert proc.stdout is not None
+    """Take the run's 'N vehicle processes ready in X s' line (on its stderr, which keeps
+    stdout for `--json`); copy every line to `log`."""
+    assert proc.stderr is not None
     with log.open("w") as copy:
-        for line in proc.stdout:
+        for line in proc.stderr:
             copy.write(line)
             if READY_LINE in line and not startup:
                 startup.append(float(line.split(READY_LINE)[1].split()[0]))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 from pathlib import Path
 
@@ -39,8 +40,9 @@ def processes_bench(sizes: str, speedup: float, timeout_s: float, work: Path | N
         raise UserError(f"--sizes: expected comma-separated integers, got {sizes!r}") from None
     if not ns or any(not 2 <= n <= 250 for n in ns):
         raise UserError("--sizes: each N must be within [2, 250]")
-    with tempfile.TemporaryDirectory(prefix="bench-processes-") as tmp:
-        base = work or Path(tmp)
+    with (contextlib.nullcontext(str(work)) if work else
+          tempfile.TemporaryDirectory(prefix="bench-processes-")) as tmp:
+        base = Path(tmp)
         rows = []
         for n in ns:
             click.echo(f"N = {n} ...", err=True)

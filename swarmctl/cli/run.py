@@ -371,7 +371,7 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | No
         params=tuple(f"{k}={v:g}" for k, v in battery_params(opts.battery_wh).items())
         if opts.battery_wh else ())
     with VehicleProcesses(layout, ready_timeout) as procs:
-        click.echo(f"{n} vehicle processes ready in {procs.startup_s:.1f} s")
+        click.echo(f"{n} vehicle processes ready in {procs.startup_s:.1f} s", err=True)
         yield replace(opts, attach=True, base_port=procs.base_port, gcs_port=procs.gcs_port)
 
 
