@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from swarmctl.errors import UserError
+from vehicles_sim.bus.nodes import format_address
 
 GRACE_S = 5.0
 READY_BASE_S = 60.0
@@ -54,6 +55,9 @@ class FleetLayout:
     """Vehicle i sends to this + i; None: free ports, picked once every vehicle is up."""
     gcs_port: int | None = None
     """The ground port every vehicle sends to; None: the port after the offboard block."""
+    controller_host: str = "127.0.0.1"
+    """Where the controller's MAVLink ports listen (`run --mavlink-host`): the vehicles send
+    there, as the embedded vehicles do."""
     router: bool = False
     model: str = "yolov5s"
     input_size: int = 320
@@ -237,14 +241,16 @@ class VehicleProcesses:
 
         n = self.layout.vehicles
         if self.base_port is None:
-            self.base_port = free_udp_port_block(n + (self.gcs_port is None))
+            self.base_port = free_udp_port_block(n + (self.gcs_port is None),
+                                                 self.layout.controller_host)
         if self.gcs_port is None:
             self.gcs_port = self.base_port + n
 
     def _send_destinations(self, index: int) -> None:
         assert self.base_port is not None and self.gcs_port is not None
-        self._command(f"send {index} 127.0.0.1:{self.base_port + index} "
-                      f"127.0.0.1:{self.gcs_port}")
+        host = format_address(self.layout.controller_host, self.base_port + index)
+        self._command(f"send {index} {host} "
+                      f"{format_address(self.layout.controller_host, self.gcs_port)}")
 
     def _signal(self, indices: Iterable[int], signum: int) -> None:
         for i in indices:

@@ -178,3 +178,15 @@ def test_run_json_prints_the_report_alone_on_stdout(mission_file: Path, tmp_path
     assert json.loads(done.stdout) == json.loads((out / "report.json").read_text())
     # The summary went to stderr, each line whole though the stream is no terminal.
     assert f"wrote {out}/: report.json, flight.tlog, flight.png and the plan" in done.stderr
+
+
+@pytest.mark.slow
+def test_vehicle_processes_send_to_the_mavlink_host_the_controller_listens_on(
+        mission_file: Path, tmp_path: Path) -> None:
+    """127.0.0.2 is loopback but not 127.0.0.1: vehicles that sent to 127.0.0.1 regardless
+    were never heard (preflight: no autopilot heartbeat, exit 3)."""
+    done = _run("run", str(mission_file), "--processes", "--no-dnn", "--speedup", "200",
+                "--mavlink-host", "127.0.0.2", "--out", str(tmp_path / "out"), timeout=120)
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert {row["status"] for row in report["vehicles"].values()} == {"completed"}

@@ -362,7 +362,8 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | No
     layout = FleetLayout(
         run=dnn.spec.run if dnn else "no-dnn", vehicles=n, home=(o.lat, o.lon, o.alt_m),
         spacing_m=PARKING_SPACING_M, speedup=opts.speedup, offboard_base_port=opts.base_port,
-        gcs_port=opts.gcs_port, hub=dnn.hub if dnn else free_tcp_endpoint(),
+        gcs_port=opts.gcs_port, controller_host=opts.host,
+        hub=dnn.hub if dnn else free_tcp_endpoint(),
         router=bool(dnn and dnn.opts.connect),
         model=mission.bus.model, input_size=mission.bus.input_size,
         policy_key=dnn.opts.policy_key if dnn else None,
