@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from pathlib import Path
 from typing import Any
 
 import aiohttp
@@ -85,3 +86,11 @@ async def test_close_sends_the_last_snapshot_and_ends_the_stream() -> None:
         await server.close()
         rest = await asyncio.wait_for(r.content.read(), 2.0)
     assert json.loads(rest.strip().removeprefix(b"data: ")) == {"state": "ended"}
+
+
+def test_swarmctl_view_names_its_own_option_for_a_bad_address(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from swarmctl.cli import main
+
+    assert main(["view", str(tmp_path), "--listen", "80a"]) == 2
+    assert "--listen '80a': expected [HOST:]PORT" in capsys.readouterr().err

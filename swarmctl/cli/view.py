@@ -18,8 +18,9 @@ async def _serve(directory: Path, listen: str, rate: float) -> None:
     from swarmctl.view.replay import Replay, read_run
     from swarmctl.view.server import ViewServer, parse_address
 
-    host, port = parse_address(listen)
-    server = await ViewServer(Replay(read_run(directory), rate), host, port).start()
+    host, port = parse_address(listen, "--listen")
+    server = await ViewServer(Replay(read_run(directory), rate), host, port,
+                              option="--listen").start()
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in STOP_SIGNALS:

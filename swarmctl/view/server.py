@@ -47,12 +47,13 @@ HEADERS = {
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 
 
-def parse_address(text: str) -> tuple[str, int]:
-    """`[HOST:]PORT` -> (host, port); the host is 127.0.0.1 unless named (`[::1]:8080`)."""
+def parse_address(text: str, option: str = "--view") -> tuple[str, int]:
+    """`[HOST:]PORT` -> (host, port); the host is 127.0.0.1 unless named (`[::1]:8080`).
+    `option` names the command-line option a bad address came from."""
     host, sep, port = text.rpartition(":")
     host = host.strip("[]") if sep else DEFAULT_HOST
     if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise UserError(f"--view {text!r}: expected [HOST:]PORT, PORT within 0-65535")
+        raise UserError(f"{option} {text!r}: expected [HOST:]PORT, PORT within 0-65535")
     return host, int(port)
 
 
@@ -75,8 +76,10 @@ class ViewServer:
     """Serves the view of `source` on `host:port` until `close()`."""
 
     def __init__(self, source: Source, host: str = DEFAULT_HOST, port: int = 0,
-                 period_s: float = PERIOD_S):
+                 period_s: float = PERIOD_S, option: str = "--view"):
         self.source, self.host, self.port, self.period_s = source, host, port, period_s
+        self.option = option
+        """The command-line option the address came from, for the error if it is taken."""
         self._frame = b""
         self._fresh = asyncio.Event()
         self._listeners = 0
@@ -103,7 +106,7 @@ class ViewServer:
             await site.start()
         except OSError as exc:
             await self._runner.cleanup()
-            raise UserError(f"--view {self.host}:{self.port}: cannot listen "
+            raise UserError(f"{self.option} {self.host}:{self.port}: cannot listen "
                             f"({exc.strerror or exc})") from None
         self.port = self._runner.addresses[0][1]  # the one bound, when 0 was asked
         self._ticker = asyncio.get_running_loop().create_task(self._tick())
