@@ -92,69 +92,61 @@ class LookAhead:
 
 def lookahead(state: DecisionState, const: np.ndarray) -> LookAhead:
     """The `LookAhead` of one decision (`const`: `terminal_constants`), from one
-    `stage_terms` call over every stage (v, b, c) sent home and the first step's moves
-    (`_Stages`)."""
+    `stage_terms` call over every stage (v, b, c) sent home, UAVs against the cut pairs
+    b < c (`_Pairs`), and one over the first step's moves. Every per-(v, b) quantity is a
+    reduction over c, which the pairs' order (b, then c) makes one `reduceat` per segment:
+    no (N, L+1, L+1) grid is built (docs/learning.md, "Fifth round")."""
     n, n_blocks = state.n_uavs, state.n_blocks
     n_cuts = n_blocks + 1
-    at = _Stages.of(n, n_blocks)
-    terms = stage_terms(state, at.u, at.a, at.b, at.v)
-    k = at.n_home
-    value = np.full(2 * n * n_cuts * n_cuts, -np.inf)  # [channel, v, b, c], -inf unless a stage
-    value[at.cells] = terms.value[:, :k].ravel()
-    value = value.reshape(2, n, n_cuts, n_cuts)
-    feasible = np.zeros(n * n_cuts * n_cuts, bool)
-    feasible[at.cells[:k]] = terms.feasible[:k]
-    feasible = feasible.reshape(n, n_cuts, n_cuts)
-    finish = feasible[:, :, n_blocks]
-    finish_value = np.where(finish, value[1, :, :, n_blocks], 0.0) / VALUE_SCALE
-    furthest = np.max(feasible * np.arange(n_cuts, dtype=np.int8), axis=2) / n_blocks
-    finishers = finish.sum(axis=0)[None, :] - finish  # [v, c]: UAVs other than v finishing from c
-    two_stages = (feasible & (finishers[:, None, :] > 0)).any(axis=2)
-    rows = np.concatenate([finish, finish_value, furthest, two_stages], axis=1)
+    at = _Pairs.of(n_blocks)
+    home = stage_terms(state, np.arange(n)[:, None], at.b, at.c, np.array(LEADER))
+    value, feasible = home.value, home.feasible  # (channel, v, pair), (v, pair)
+
+    def per_start(reduce: np.ufunc, x: np.ndarray, fill: float) -> np.ndarray:
+        """(..., L+1): `reduce` over each b's pairs (b, c), `fill` at b = L (no pair)."""
+        out = np.full((*x.shape[:-1], n_cuts), fill, dtype=x.dtype)
+        out[..., :n_blocks] = reduce.reduceat(x, at.starts, axis=-1)
+        return out
+
+    finish = np.zeros((n, n_cuts), bool)  # [v, b]: v can run (b, L] and send the result home
+    finish[:, :n_blocks] = feasible[:, at.to_end]
+    rows = np.zeros((n, 4, n_cuts), np.float32)  # the four `LookAhead.rows` of each v
+    rows[:, 0] = finish
+    rows[:, 1, :n_blocks] = np.where(finish[:, :n_blocks], value[1][:, at.to_end],
+                                     0.0) / VALUE_SCALE
+    rows[:, 2] = per_start(np.maximum, feasible * at.c_small, 0) / n_blocks
+    others = finish.sum(axis=0)[None, :] - finish  # [v, c]: UAVs other than v finishing from c
+    rows[:, 3] = per_start(np.logical_or, feasible & (others[:, at.c] > 0), False)
     stop = np.full((2, n_cuts), -np.inf)  # where each channel of U may end
     stop[0, 1:n_blocks], stop[1, n_blocks] = const[1:n_blocks], const[n_blocks]
+    best = np.full((2, n_cuts, n_cuts), -np.inf)  # [channel, b, c]: the best UAV's stage
+    best[:, at.b, at.c] = value.max(axis=1)
     # Estimate 0 is the chain with no stage after v's own.
-    ends = np.stack([stop, _chain_ends(value.max(axis=1), stop, n - 1)])
-    return LookAhead(rows.astype(np.float32),
-                     np.max(value + ends[:, :, None, None, :], axis=4),
-                     terms.value[:, k:].reshape(2, n_cuts, n),
-                     terms.feasible[k:].reshape(n_cuts, n))
+    ends = np.stack([stop, _chain_ends(best, stop, n - 1)])
+    to_go = np.stack([per_start(np.maximum, value + end[:, None, at.c], -np.inf) for end in ends])
+    first = stage_terms(state, np.array(LEADER), np.array(0), np.arange(n_cuts)[:, None],
+                        np.arange(n)[None, :])
+    return LookAhead(rows.reshape(n, 4 * n_cuts), to_go, first.value, first.feasible)
 
 
 @dataclass(frozen=True)
-class _Stages:
-    """Flat (u, a, b, v) of every stage a decision's `lookahead` and first step need, in one
-    `stage_terms` call: first the `n_home` stages (u, b, c, home) for the cuts b < c that u
-    can start from (a follower any, the leader only 0), then the first step's moves
-    (leader, 0, b, v) for every (b, v).
+class _Pairs:
+    """The cut pairs b < c of a stage (b, c], ordered by b, then c: each b's pairs are one
+    segment, starting at `starts[b]` and ending at `to_end[b]`, the pair (b, L)."""
 
-    Stage terms are elementwise, so each entry is the same float a call of its own gives;
-    one call over the (v, b, c) that can be stages at all is the cheaper form
-    (docs/learning.md)."""
-
-    u: np.ndarray
-    a: np.ndarray
     b: np.ndarray
-    v: np.ndarray
-    n_home: int
-    cells: np.ndarray
-    """Where each stage sent home sits in a flat (channel, N, L+1, L+1) grid, channel 0's
-    entries then channel 1's."""
+    c: np.ndarray
+    c_small: np.ndarray
+    """`c` as int8, to weight a feasibility mask by its cut without a wider temporary."""
+    starts: np.ndarray
+    to_end: np.ndarray
 
     @staticmethod
     @functools.lru_cache(maxsize=8)
-    def of(n: int, n_blocks: int) -> _Stages:
-        n_cuts = n_blocks + 1
-        b, c = np.triu_indices(n_cuts, 1)
-        u = np.concatenate([np.full(n_blocks, LEADER), np.repeat(np.arange(1, n), len(b))])
-        start = np.concatenate([np.zeros(n_blocks, int), np.tile(b, n - 1)])
-        end = np.concatenate([np.arange(1, n_cuts), np.tile(c, n - 1)])
-        cells = (u * n_cuts + start) * n_cuts + end
-        cut, nxt = np.divmod(np.arange(n_cuts * n), n)
-        leader = np.full(len(cut), LEADER)
-        return _Stages(np.concatenate([u, leader]), np.concatenate([start, 0 * leader]),
-                       np.concatenate([end, cut]), np.concatenate([np.full(len(u), LEADER), nxt]),
-                       len(u), np.concatenate([cells, cells + n * n_cuts * n_cuts]))
+    def of(n_blocks: int) -> _Pairs:
+        b, c = np.triu_indices(n_blocks + 1, 1)
+        starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+        return _Pairs(b, c, c.astype(np.int8), starts, np.r_[starts[1:], len(b)] - 1)
 
 
 def _chain_ends(best: np.ndarray, stop: np.ndarray, stages: int) -> np.ndarray:

@@ -230,9 +230,10 @@ def test_the_chain_estimate_is_the_best_chain_of_home_bound_stages_any_uav_may_r
 
 def test_the_look_ahead_and_first_step_read_the_same_floats_as_stage_terms_calls_of_their_own(
         ) -> None:
-    """`lookahead` scores every stage it needs in one flat `stage_terms` call. Its finish,
-    finish-value and furthest-cut rows and the first step's moves must be what a call per
-    stage (v, b, c) and one call over the first step's (b, v) give, to the last bit."""
+    """`lookahead` scores every stage sent home in one `stage_terms` call over UAVs and cut
+    pairs and reduces it per start cut. Its finish, finish-value and furthest-cut rows and
+    the first step's moves must be what a call per stage (v, b, c) and one call over the
+    first step's (b, v) give, to the last bit."""
     for state in states(4, 8, seed=5, model=("yolov5s", 320)):
         n, n_blocks = state.n_uavs, state.n_blocks
         n_cuts = n_blocks + 1
