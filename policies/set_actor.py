@@ -44,6 +44,7 @@ from policies.pipeline import (
     moves,
     walk,
 )
+from policies.set_numpy import numpy_forward
 
 ENTRY_FEATURES = 22
 KIND = "set-actor"
@@ -66,37 +67,38 @@ class StepTokens:
     grid: Moves
 
 
-def step_tokens(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray
-                ) -> StepTokens:
-    """The tokens of every move open at `step` (none when the holder has no move)."""
+def step_tokens(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray,
+                keep: int | None = None) -> StepTokens:
+    """The tokens of every move open at `step` (none when the holder has no move), or with
+    `keep` only of those `kept_tokens` would keep: the rest are never built, and what each
+    kept token says relative to the step's best is relative to all its moves, as without."""
     n, n_blocks = state.n_uavs, state.n_blocks
     grid = moves(state, step, ahead, const)
     cut, nxt = np.nonzero(grid.mask)
-    k = len(cut)
-    if k == 0:
+    if len(cut) == 0:
         return StepTokens(np.empty((0, ENTRY_FEATURES), np.float32), cut, nxt, grid)
     est = estimate_totals(step, ahead, grid, const)[:, nxt, cut] / VALUE_SCALE  # (2, K)
+    below_best = est - est.max(axis=1, keepdims=True)
+    if keep is not None and len(cut) > keep:
+        kept = _kept(below_best[0], keep)
+        cut, nxt, est, below_best = cut[kept], nxt[kept], est[:, kept], below_best[:, kept]
     n_cuts = n_blocks + 1
-    rows = ahead.rows.reshape(n, 4, n_cuts)[nxt, :, cut]  # (K, 4)
     home = nxt == LEADER
     rate = state.rate_bps[step.holder, nxt]
     rate = np.where(home | (nxt == step.holder), 0.0, rate)
     top_rate = max(float(np.max(rate)), 1.0)
     free = n - 1 - len(step.used) - (step.holder != LEADER)
-    out = np.empty((k, ENTRY_FEATURES), np.float32)
+    out = np.empty((len(cut), ENTRY_FEATURES), np.float32)
     out[:, 0] = grid.value[cut, nxt] / VALUE_SCALE
     out[:, 1] = np.where(home, grid.end_total[cut] / VALUE_SCALE, 0.0)
     out[:, 2:4] = est.T
-    out[:, 4:6] = (est - est.max(axis=1, keepdims=True)).T
-    out[:, 6:10] = rows
+    out[:, 4:6] = below_best.T
+    out[:, 6:10] = ahead.rows.reshape(n, 4, n_cuts)[nxt, :, cut]
     out[:, 10] = home
     out[:, 11] = cut / n_blocks
     out[:, 12] = (cut - step.start) / n_blocks
-    out[:, 13] = step.start / n_blocks
-    out[:, 14] = step.prefix[0] / VALUE_SCALE
-    out[:, 15] = step.prefix[1] / VALUE_SCALE
-    out[:, 16] = free / max(n - 1, 1)
-    out[:, 17] = math.log2(n) / 6.0
+    out[:, 13:18] = (step.start / n_blocks, step.prefix[0] / VALUE_SCALE,
+                     step.prefix[1] / VALUE_SCALE, free / max(n - 1, 1), math.log2(n) / 6.0)
     out[:, 18] = state.compute_hz[nxt] / state.compute_hz.max()
     out[:, 19] = state.energy_left_j[nxt] / state.battery_j[nxt]
     out[:, 20] = rate / top_rate
@@ -108,11 +110,13 @@ TokenScorer = Callable[[np.ndarray], np.ndarray]
 """(K, ENTRY_FEATURES) tokens -> (K,) scores."""
 
 
-def decode_tokens(state: DecisionState, score: TokenScorer) -> Assignment:
-    """`pipeline.walk` with each move the best-scoring token of its step."""
+def decode_tokens(state: DecisionState, score: TokenScorer, keep: int | None = None
+                  ) -> Assignment:
+    """`pipeline.walk` with each move the best-scoring token of its step (of the `keep`
+    most promising, as `kept_tokens` picks them, when given)."""
 
     def choose(step: Step, ahead: LookAhead, const: np.ndarray) -> Move | None:
-        at = step_tokens(state, step, ahead, const)
+        at = step_tokens(state, step, ahead, const, keep)
         if len(at.cut) == 0:
             return None
         k = int(np.argmax(score(at.tokens)))
@@ -275,7 +279,10 @@ with them, while the move it picks was, on the tuning states, always among the e
 def kept_tokens(tokens: np.ndarray, keep: int) -> np.ndarray:
     """Indices of the tokens whose estimate reaches the `keep`-th highest, ties all kept, so
     which moves survive does not depend on the followers' order."""
-    key = tokens[:, PRIOR_COLUMN]
+    return _kept(tokens[:, PRIOR_COLUMN], keep)
+
+
+def _kept(key: np.ndarray, keep: int) -> np.ndarray:
     if len(key) <= keep:
         return np.arange(len(key))
     return np.nonzero(key >= np.partition(key, -keep)[-keep])[0]
@@ -286,21 +293,25 @@ class SetPolicy:
     which scores only the `keep` most promising moves of each step (`kept_tokens`)."""
 
     def __init__(self, scorer: nn.Module, env: Any = None, name: str = "set",
-                 keep: int = TOKENS_SCORED) -> None:
+                 keep: int = TOKENS_SCORED,
+                 forward: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         self.scorer = scorer.eval()
         self.env = env
         self.name = name
         self.keep = keep
+        self.forward = numpy_forward(self.scorer) if forward is None else forward
+        """`scorer`'s weights as they were here, run in numpy (`policies.set_numpy`)."""
 
     def score(self, tokens: np.ndarray) -> np.ndarray:
         kept = kept_tokens(tokens, self.keep)
+        if len(kept) == len(tokens):
+            return self.forward(tokens)
         scores = np.full(len(tokens), -np.inf, np.float32)
-        with torch.no_grad():
-            scores[kept] = self.scorer(torch.from_numpy(tokens[kept])).numpy()
+        scores[kept] = self.forward(tokens[kept])
         return scores
 
     def choose(self, state: DecisionState) -> Assignment:
-        return decode_tokens(state, self.score)
+        return decode_tokens(state, self.score, self.keep)
 
     def act(self, observations: Any) -> dict[str, int]:
         state = self.env.decision
@@ -310,7 +321,7 @@ class SetPolicy:
 
     def bound(self, env: Any) -> SetPolicy:
         """The same weights deciding on `env` (what `swarmctl eval` builds per state)."""
-        return SetPolicy(self.scorer, env, self.name, self.keep)
+        return SetPolicy(self.scorer, env, self.name, self.keep, self.forward)
 
 
 def save_set_policy(directory: Path, scorer: nn.Module, config: SetConfig, algo: str,

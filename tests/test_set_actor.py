@@ -177,3 +177,42 @@ def test_the_moves_kept_for_the_scorer_are_the_estimates_best_with_ties_kept() -
     fewer = SetPolicy(untrained().scorer, keep=2).score(tokens)
     assert np.isfinite(scores).all()
     assert np.isneginf(fewer[[0, 2, 3, 4]]).all() and np.isfinite(fewer[[1, 5]]).all()
+
+
+@pytest.mark.parametrize(("actor", "steps"), [("mlp", 1), ("diffusion", 1), ("diffusion", 5)])
+def test_decisions_run_the_torch_scorers_equations_in_numpy(actor: str, steps: int) -> None:
+    """`SetPolicy.score` runs the scorer's weights through `policies.set_numpy`. With weights
+    far from the untrained zero correction, every token's score must be the torch module's
+    to float32 rounding, and a step of one token must score as it does among others."""
+    with torch.random.fork_rng():
+        torch.manual_seed(5)
+        scorer = make_scorer(SetConfig(actor=actor, hidden=32, diffusion_steps=steps)).eval()
+        with torch.no_grad():
+            for p in scorer.parameters():
+                if p.requires_grad:
+                    p.normal_(0.0, 0.4)
+    policy = SetPolicy(scorer)
+    rng = np.random.default_rng(4)
+    for k in (1, 9, 200):
+        tokens = rng.normal(size=(k, ENTRY_FEATURES)).astype(np.float32)
+        with torch.no_grad():
+            want = scorer(torch.from_numpy(tokens)).numpy()
+        got = policy.forward(tokens)
+        assert got.dtype == np.float32 and got.shape == (k,)
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+        assert np.abs(want).max() > 1.0  # the correction is far from its zero start
+
+
+def test_the_shipped_set_policies_decide_in_numpy_as_through_torch() -> None:
+    """The same pipelines, state by state, from the shipped any-swarm policies' numpy path
+    and their torch modules, on held-out states at three sizes."""
+    from policies.checkpoint import PRETRAINED_DIR
+
+    for name, n_uavs in (("gdm-set", 9), ("mlp-set-rl", 32), ("gdm-set-rl", 12)):
+        fast = load_set_policy(PRETRAINED_DIR / name)
+        slow = SetPolicy(fast.scorer, forward=lambda t, s=fast.scorer: s(
+            torch.from_numpy(t)).detach().numpy())
+        env = EnvSpec(n_uavs=n_uavs).make()
+        for k in range(6):
+            env.reset(seed=state_seed(61, k))
+            assert fast.choose(env.decision) == slow.choose(env.decision), (name, k)
