@@ -35,3 +35,20 @@ def test_bench_decision_times_the_shipped_policies_side_by_side(capsys) -> None:
 def test_bench_decision_names_a_policy_it_cannot_load(capsys, tmp_path) -> None:
     assert main(["bench", "decision", "--policy", str(tmp_path / "none"), "--states", "1"]) == 2
     assert "--policy" in capsys.readouterr().err
+
+
+def test_bench_decision_times_the_any_swarm_policies_beyond_the_fixed_size(capsys) -> None:
+    """At N = 16 no fixed-size policy loads; the any-swarm ones are timed instead, their
+    scorer's share read by the clock that wraps its numpy forward pass."""
+    assert main(["bench", "decision", "--uavs", "16", "--states", "3", "--repeats", "1",
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    rows = {r["policy"]: r for r in result["rows"]}
+    assert result["n_uavs"] == 16 and set(rows) == {"gdm-set", "gdm-set-rl", "mlp-set-rl"}
+    assert rows["mlp-set-rl"]["actor"] == "set MLP"
+    assert rows["gdm-set"]["actor"] == "set diffusion T=5"
+    for r in rows.values():
+        assert 1 <= r["actor_calls"] <= 17 and 0 < r["actor_ms"] < r["median_ms"]
+    assert main(["bench", "decision", "--uavs", "16", "--policy", "default", "--states",
+                 "1"]) == 2
+    assert "at N = 16" in capsys.readouterr().err

@@ -3,7 +3,8 @@
 `swarmctl bench policy` times freshly trained variants on one state; this times the policies a
 swarm would fly with, on held-out states (each decided on a state object of its own, so
 nothing a state keeps from an earlier call is reused), alternating the policies so that a
-noisy host slows them alike.
+noisy host slows them alike. At N = 9 the fixed-size policies; at any N the any-swarm ones
+(issue 14's budgets: 2 ms at N = 32, 5 ms at N = 64).
 """
 
 from __future__ import annotations
@@ -36,6 +37,30 @@ def actor_clock(actor: Any) -> Iterator[list[float]]:
         post.remove()
 
 
+@contextmanager
+def scorer_clock(policy: Any) -> Iterator[list[float]]:
+    """Seconds of every scorer call of a set policy while inside: its scorer runs in numpy
+    (`policies.set_numpy`), so there are no module hooks to read it by."""
+    spent: list[float] = []
+    inner = policy.forward
+
+    def timed(tokens: Any) -> Any:
+        started = time.perf_counter()
+        out = inner(tokens)
+        spent.append(time.perf_counter() - started)
+        return out
+
+    policy.forward = timed
+    try:
+        yield spent
+    finally:
+        policy.forward = inner
+
+
+FIXED_SIZE = ("default", "maddpg")
+ANY_SWARM = ("gdm-set", "gdm-set-rl", "mlp-set-rl")
+
+
 def _decide(policy: Any, env: Any, seed: int, k: int) -> float:
     from policies.evaluate import state_seed
 
@@ -46,22 +71,26 @@ def _decide(policy: Any, env: Any, seed: int, k: int) -> float:
 
 
 @click.command("decision")
-@click.option("--policy", "names", multiple=True, default=("default", "maddpg"),
-              show_default=True, help="Policies to time (names or directories), side by side.")
+@click.option("--policy", "names", multiple=True,
+              help="Policies to time (names or directories), side by side. [default: "
+                   f"{', '.join(FIXED_SIZE)} at N = 9, else {', '.join(ANY_SWARM)}]")
+@click.option("--uavs", "n_uavs", type=click.IntRange(2, 64), default=9, show_default=True,
+              help="Swarm size of the held-out states.")
 @click.option("--states", type=click.IntRange(1), default=100, show_default=True,
               help="Held-out states (those of `swarmctl eval`).")
 @click.option("--repeats", type=click.IntRange(1), default=5, show_default=True,
               help="Passes over the states; the policies alternate pass by pass.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--json", "as_json", is_flag=True)
-def decision_bench(names: tuple[str, ...], states: int, repeats: int, seed: int,
+def decision_bench(names: tuple[str, ...], n_uavs: int, states: int, repeats: int, seed: int,
                    as_json: bool) -> None:
     """Wall time of one joint decision (all agents, one thread): median and p90, and the
     actor's share of it."""
     from policies.torch_state import torch_settings
     from policies.train import EnvSpec
 
-    spec = EnvSpec()
+    spec = EnvSpec(n_uavs=n_uavs)
+    names = names or (FIXED_SIZE if n_uavs == EnvSpec().n_uavs else ANY_SWARM)
     with torch_settings(threads=1):
         rows = _measure(spec, names, states, repeats, seed)
     if as_json:
@@ -89,16 +118,14 @@ def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
     share in a pass of its own."""
     import numpy as np
 
-    from policies.checkpoint import load_policy, read_policy_meta
-
     env = spec.make()
-    policies, configs = {}, {}
+    policies, kinds = {}, {}
     for name in dict.fromkeys(names):
         try:
-            configs[name] = read_policy_meta(name).config
-            policies[name] = load_policy(name, env)
+            policies[name], kinds[name] = _load(name, env)
         except (FileNotFoundError, KeyError, ValueError, RuntimeError) as exc:
-            raise UserError(f"--policy {name}: cannot load it ({exc})") from None
+            raise UserError(f"--policy {name}: cannot load it at N = {spec.n_uavs} "
+                            f"({exc})") from None
     for policy in policies.values():  # first calls build caches: not what a decision costs
         for k in range(min(states, 5)):
             _decide(policy, env, seed, k)
@@ -108,9 +135,9 @@ def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
             totals[name] += [_decide(policy, env, seed, k) for k in range(states)]
     rows = []
     for name, policy in policies.items():
-        config = configs[name]
         actor, rest, calls = [], [], 0
-        with actor_clock(policy.actor) as spent:  # a pass of its own: hooks cost time too
+        clock = actor_clock(policy.actor) if hasattr(policy, "actor") else scorer_clock(policy)
+        with clock as spent:  # a pass of its own: the clock costs time too
             for k in range(states):
                 total = _decide(policy, env, seed, k)
                 actor.append(sum(spent))
@@ -120,8 +147,7 @@ def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
         ms = 1e3 * np.array(totals[name])
         rows.append({
             "policy": name,
-            "actor": ("MLP" if config.actor == "mlp" else f"diffusion T={config.diffusion_steps}"),
-            "decoder": config.decoder,
+            **kinds[name],
             "median_ms": float(np.median(ms)),
             "p90_ms": float(np.quantile(ms, 0.9)),
             "actor_ms": 1e3 * float(np.median(actor)),
@@ -129,6 +155,28 @@ def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
             "actor_calls": calls / states,
         })
     return rows
+
+
+def _load(name: str, env: Any) -> tuple[Any, dict[str, str]]:
+    """The policy `name` deciding in `env`, and its actor and decoder as the table names them."""
+    from policies.checkpoint import load_policy, read_policy_meta, resolve_policy_dir
+    from policies.set_actor import is_set_policy, load_set_policy, set_policy_meta
+
+    def actor(kind: str, steps: int) -> str:
+        return "MLP" if kind == "mlp" else f"diffusion T={steps}"
+
+    directory = resolve_policy_dir(name)
+    if is_set_policy(directory):
+        config = set_policy_meta(directory)["config"]
+        return load_set_policy(directory).bound(env), {
+            "actor": f"set {actor(config['actor'], config['diffusion_steps'])}",
+            "decoder": "pipeline tokens"}
+    meta = read_policy_meta(name)
+    if len(meta.agents) != len(env.possible_agents):
+        raise ValueError(f"a fixed-size policy of N = {len(meta.agents)}")
+    fixed = meta.config
+    return load_policy(name, env), {"actor": actor(fixed.actor, fixed.diffusion_steps),
+                                    "decoder": fixed.decoder}
 
 
 def register(app: click.Group, bench: click.Group) -> None:
