@@ -68,10 +68,11 @@ class StepTokens:
 
 
 def step_tokens(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray,
-                keep: int | None = None) -> StepTokens:
+                keep: int | None = None, keep_by: int = 0) -> StepTokens:
     """The tokens of every move open at `step` (none when the holder has no move), or with
-    `keep` only of those `kept_tokens` would keep: the rest are never built, and what each
-    kept token says relative to the step's best is relative to all its moves, as without."""
+    `keep` only of those `kept_tokens` would keep by estimate `keep_by`: the rest are never
+    built, and what each kept token says relative to the step's best is relative to all its
+    moves, as without."""
     n, n_blocks = state.n_uavs, state.n_blocks
     grid = moves(state, step, ahead, const)
     cut, nxt = np.nonzero(grid.mask)
@@ -80,7 +81,7 @@ def step_tokens(state: DecisionState, step: Step, ahead: LookAhead, const: np.nd
     est = estimate_totals(step, ahead, grid, const)[:, nxt, cut] / VALUE_SCALE  # (2, K)
     below_best = est - est.max(axis=1, keepdims=True)
     if keep is not None and len(cut) > keep:
-        kept = _kept(below_best[0], keep)
+        kept = _kept(below_best[keep_by], keep)
         cut, nxt, est, below_best = cut[kept], nxt[kept], est[:, kept], below_best[:, kept]
     n_cuts = n_blocks + 1
     home = nxt == LEADER
@@ -110,13 +111,13 @@ TokenScorer = Callable[[np.ndarray], np.ndarray]
 """(K, ENTRY_FEATURES) tokens -> (K,) scores."""
 
 
-def decode_tokens(state: DecisionState, score: TokenScorer, keep: int | None = None
-                  ) -> Assignment:
+def decode_tokens(state: DecisionState, score: TokenScorer, keep: int | None = None,
+                  keep_by: int = 0) -> Assignment:
     """`pipeline.walk` with each move the best-scoring token of its step (of the `keep`
-    most promising, as `kept_tokens` picks them, when given)."""
+    most promising by estimate `keep_by`, as `kept_tokens` picks them, when given)."""
 
     def choose(step: Step, ahead: LookAhead, const: np.ndarray) -> Move | None:
-        at = step_tokens(state, step, ahead, const, keep)
+        at = step_tokens(state, step, ahead, const, keep, keep_by)
         if len(at.cut) == 0:
             return None
         k = int(np.argmax(score(at.tokens)))
@@ -132,12 +133,15 @@ class SetConfig:
     """'diffusion' (the GDM actor) or 'mlp'."""
     hidden: int = 64
     diffusion_steps: int = 5
+    prior_estimate: int = 0
+    """Which look-ahead estimate the score starts from (`PRIOR_COLUMN` + this): 0, v runs one
+    stage and sends the result home; 1, the relaxed chain that `decoder-only` arg-maxes."""
 
 
 PRIOR_COLUMN = 4
-"""The token column the score starts from: the look-ahead's estimate 0 of the U a move can
-lead to (v runs one stage of its choice from b and sends the result home), less the step's
-best (0 for the best move, negative for the others)."""
+"""The token column the score starts from by default: the look-ahead's estimate 0 of the U a
+move can lead to (v runs one stage of its choice from b and sends the result home), less the
+step's best (0 for the best move, negative for the others). Estimate 1's is the next."""
 PRIOR_WEIGHT = 5.0
 """Its initial weight (learned): the estimate's own ranking, as a confident softmax."""
 
@@ -155,14 +159,17 @@ class _Scorer(nn.Module):
     against 89.7 % without it, and 0.4 points more of the gap closed at N = 9 on the
     tuning seed 41). `valid` marks the real tokens of zero-padded batches."""
 
-    def __init__(self, hidden: int) -> None:
+    def __init__(self, hidden: int, prior_estimate: int) -> None:
         super().__init__()
+        if prior_estimate not in (0, 1):
+            raise ValueError(f"prior_estimate {prior_estimate}: the look-ahead has 0 and 1")
+        self.prior_column = PRIOR_COLUMN + prior_estimate
         self.prior_weight = nn.Parameter(torch.tensor(PRIOR_WEIGHT))
         self.phi = nn.Sequential(nn.Linear(ENTRY_FEATURES, hidden), nn.SiLU(),
                                  nn.Linear(hidden, hidden), nn.SiLU())
 
     def prior(self, tokens: Tensor) -> Tensor:
-        return self.prior_weight * tokens[..., PRIOR_COLUMN]
+        return self.prior_weight * tokens[..., self.prior_column]
 
     def pooled(self, layer: nn.Linear, tokens: Tensor, valid: Tensor | None) -> Tensor:
         """`layer` (3 hidden -> out) applied to each token's context: its encoding, then the
@@ -190,8 +197,8 @@ def _start_at_zero(layer: nn.Linear) -> None:
 class TokenMLP(_Scorer):
     """A token's score: the prior plus 3 hidden (its context) -> hidden -> 1, SiLU."""
 
-    def __init__(self, hidden: int) -> None:
-        super().__init__(hidden)
+    def __init__(self, hidden: int, prior_estimate: int = 0) -> None:
+        super().__init__(hidden, prior_estimate)
         self.net = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.SiLU(), nn.Linear(hidden, 1))
         _start_at_zero(self.net[-1])
 
@@ -206,8 +213,8 @@ class TokenDiffusion(_Scorer):
     Eq. 30, without z) as the correction added to the prior. The token's share of the first
     layer is computed once per chain, not once per step."""
 
-    def __init__(self, hidden: int, steps: int) -> None:
-        super().__init__(hidden)
+    def __init__(self, hidden: int, steps: int, prior_estimate: int = 0) -> None:
+        super().__init__(hidden, prior_estimate)
         from policies.diffusion import vp_schedule
 
         schedule = vp_schedule(steps)
@@ -262,9 +269,9 @@ class TokenDiffusion(_Scorer):
 
 def make_scorer(config: SetConfig) -> nn.Module:
     if config.actor == "mlp":
-        return TokenMLP(config.hidden)
+        return TokenMLP(config.hidden, config.prior_estimate)
     if config.actor == "diffusion":
-        return TokenDiffusion(config.hidden, config.diffusion_steps)
+        return TokenDiffusion(config.hidden, config.diffusion_steps, config.prior_estimate)
     raise ValueError(f"unknown set actor {config.actor!r}: 'diffusion' or 'mlp'")
 
 
@@ -276,10 +283,10 @@ with them, while the move it picks was, on the tuning states, always among the e
 128 (docs/learning.md: same utility on 40 tuning states at N = 32 and 20 at N = 64)."""
 
 
-def kept_tokens(tokens: np.ndarray, keep: int) -> np.ndarray:
-    """Indices of the tokens whose estimate reaches the `keep`-th highest, ties all kept, so
-    which moves survive does not depend on the followers' order."""
-    return _kept(tokens[:, PRIOR_COLUMN], keep)
+def kept_tokens(tokens: np.ndarray, keep: int, column: int = PRIOR_COLUMN) -> np.ndarray:
+    """Indices of the tokens whose estimate (`column`) reaches the `keep`-th highest, ties all
+    kept, so which moves survive does not depend on the followers' order."""
+    return _kept(tokens[:, column], keep)
 
 
 def _kept(key: np.ndarray, keep: int) -> np.ndarray:
@@ -301,9 +308,11 @@ class SetPolicy:
         self.keep = keep
         self.forward = numpy_forward(self.scorer) if forward is None else forward
         """`scorer`'s weights as they were here, run in numpy (`policies.set_numpy`)."""
+        self.keep_by = getattr(scorer, "prior_column", PRIOR_COLUMN) - PRIOR_COLUMN
+        """The moves kept are the best by the estimate the scorer's prior reads."""
 
     def score(self, tokens: np.ndarray) -> np.ndarray:
-        kept = kept_tokens(tokens, self.keep)
+        kept = kept_tokens(tokens, self.keep, PRIOR_COLUMN + self.keep_by)
         if len(kept) == len(tokens):
             return self.forward(tokens)
         scores = np.full(len(tokens), -np.inf, np.float32)
@@ -311,7 +320,7 @@ class SetPolicy:
         return scores
 
     def choose(self, state: DecisionState) -> Assignment:
-        return decode_tokens(state, self.score, self.keep)
+        return decode_tokens(state, self.score, self.keep, self.keep_by)
 
     def act(self, observations: Any) -> dict[str, int]:
         state = self.env.decision

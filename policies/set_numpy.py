@@ -40,9 +40,7 @@ class _NumpyScorer:
         self.own, self.top, self.mean = (layer[:, k * width:(k + 1) * width].T for k in range(3))
         self.bias = w[f"{pooled_layer}.bias"]
         self.w = w
-        from policies.set_actor import PRIOR_COLUMN
-
-        self.prior_column = PRIOR_COLUMN
+        self.prior_column: int = module.prior_column
 
     def pooled(self, tokens: Array) -> Array:
         w1, b1, w2, b2 = self.phi

@@ -50,18 +50,22 @@ def parse_sizes(text: str, option: str = "--sizes", high: int = 64) -> tuple[int
 @click.option("--steps", "diffusion_steps", type=click.IntRange(1, 100), default=5,
               show_default=True, help="T, denoising steps of the diffusion scorer.")
 @click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True)
+@click.option("--prior-estimate", type=click.IntRange(0, 1), default=0, show_default=True,
+              help="The look-ahead estimate the score starts from: 0, one more stage sent "
+                   "home; 1, the relaxed chain (decoder-only's).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 def train_set_cmd(algo: str, rounds: int, decisions: int, epochs: int, sizes: str | None,
-                  teacher_width: int, diffusion_steps: int, hidden: int, seed: int,
-                  out: Path) -> None:
+                  teacher_width: int, diffusion_steps: int, hidden: int, prior_estimate: int,
+                  seed: int, out: Path) -> None:
     """Label states with the teacher, then fit the scorer; writes policy.json,
     policy.safetensors and fit.csv (one row per epoch). With an -rl algo, no teacher: the
     scorer learns from the U its own pipelines reach (rl.csv, one row per round)."""
 
     from policies.set_actor import SetConfig, save_set_policy
 
-    config = SetConfig(actor=ALGOS[algo], hidden=hidden, diffusion_steps=diffusion_steps)
+    config = SetConfig(actor=ALGOS[algo], hidden=hidden, diffusion_steps=diffusion_steps,
+                       prior_estimate=prior_estimate)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
