@@ -177,9 +177,9 @@ def main(argv: list[str] | None = None) -> None:
     import torch
 
     torch.set_num_threads(1)  # before any op: no OpenMP team to lose in the fork
-    from policies.allocator import keep_freed_memory
+    from policies.process_setup import for_decisions
 
-    keep_freed_memory()  # inherited by every vehicle forked from here
+    for_decisions()  # inherited by every vehicle forked from here
     pre = preload(argv)
     gc.freeze()  # the collector never writes to what the vehicles share
     server = ForkServer(pre, events)

@@ -47,9 +47,9 @@ _register_all()
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: user errors print one line on stderr and exit with code 2."""
-    from policies.allocator import keep_freed_memory
+    from policies.process_setup import for_decisions
 
-    keep_freed_memory()  # decisions and trainings here, and the vehicles forked from here
+    for_decisions()  # decisions and trainings here, and the vehicles forked from here
     try:
         rc = app.main(args=argv, prog_name="swarmctl", standalone_mode=False)
     except UserError as exc:

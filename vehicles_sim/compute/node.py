@@ -213,13 +213,13 @@ class Submitter:
 
 def main(argv: list[str] | None = None) -> None:
     """`python -m vehicles_sim.compute.node`: one vehicle's compute node until killed."""
-    from policies.allocator import keep_freed_memory
+    from policies.process_setup import for_decisions
     from policies.models import build_model
     from vehicles_sim.bus.config import peer_config
     from vehicles_sim.bus.liveliness import declare_alive
     from vehicles_sim.bus.session import open_session
 
-    keep_freed_memory()  # its policy agent decides here
+    for_decisions()  # its policy agent decides here
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--run", required=True)
     parser.add_argument("--vehicle", type=int, required=True)

@@ -1,4 +1,4 @@
-"""`policies.allocator`: freed blocks stay in the process, so the next decision's temporaries
+"""`policies.process_setup`: freed blocks stay in the process, so the next decision's temporaries
 do not fault their pages in again; a user's own malloc settings win."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import sys
 ROUNDS = """
 import resource, sys
 import numpy as np
-from policies.allocator import keep_freed_memory
+from policies.process_setup import keep_freed_memory
 kept = keep_freed_memory() if sys.argv[1] == "keep" else None
 faults = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 np.ones(3 << 17)
@@ -39,3 +39,19 @@ def test_a_user_who_tuned_malloc_keeps_their_settings() -> None:
                                                "MALLOC_TRIM_THRESHOLD_": "131072"})
     assert kept == "False"
     assert faults > 300
+
+
+def test_a_deciding_process_runs_numpy_on_one_blas_thread() -> None:
+    """Set up as the CLI sets itself up, the process's OpenBLAS pool is one thread (it
+    starts with one per core), so a decision's products do not wait on other cores."""
+    probe = ("import numpy, threadpoolctl\n"
+             "from policies.process_setup import for_decisions\n"
+             "before = [i['num_threads'] for i in threadpoolctl.threadpool_info()"
+             " if i['user_api'] == 'blas']\n"
+             "for_decisions()\n"
+             "after = [i['num_threads'] for i in threadpoolctl.threadpool_info()"
+             " if i['user_api'] == 'blas']\n"
+             "print(before, after)\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
+    assert out.split() == ["[2]", "[1]"], out
