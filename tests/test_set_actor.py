@@ -216,3 +216,20 @@ def test_the_shipped_set_policies_decide_in_numpy_as_through_torch() -> None:
         for k in range(6):
             env.reset(seed=state_seed(61, k))
             assert fast.choose(env.decision) == slow.choose(env.decision), (name, k)
+
+
+@pytest.mark.parametrize("n_uavs", [5, 24])
+def test_an_untrained_scorer_started_from_estimate_1_decides_as_decoder_only(
+        n_uavs: int) -> None:
+    """`prior_estimate=1` starts the score from the relaxed chain's estimate, the one the
+    decoder without weights arg-maxes, and keeps the moves ranked by it: with the learned
+    correction still zero, every pipeline is the decoder's."""
+    from policies.pipeline import decode_without_weights
+
+    policy = SetPolicy(make_scorer(SetConfig(actor="mlp", hidden=16, prior_estimate=1)), keep=8)
+    env = EnvSpec(n_uavs=n_uavs).make()
+    for k in range(8):
+        env.reset(seed=state_seed(12, k))
+        assert policy.choose(env.decision) == decode_without_weights(env.decision), k
+    with pytest.raises(ValueError, match="prior_estimate 2"):
+        make_scorer(SetConfig(actor="mlp", prior_estimate=2))
