@@ -213,8 +213,8 @@ class Submitter:
 
 def main(argv: list[str] | None = None) -> None:
     """`python -m vehicles_sim.compute.node`: one vehicle's compute node until killed."""
-    from policies.process_setup import for_decisions
     from policies.models import build_model
+    from policies.process_setup import for_decisions
     from vehicles_sim.bus.config import peer_config
     from vehicles_sim.bus.liveliness import declare_alive
     from vehicles_sim.bus.session import open_session
