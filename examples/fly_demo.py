@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from swarmctl.flight_run import RunOptions, execute, write_outputs
-from swarmctl.mission import load_mission
+from swarmctl.mission.files import load_mission
 from swarmctl.planner.routes import plan
 
 SPEEDUP = 200.0

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from swarmctl.mission import load_mission
+from swarmctl.mission.files import load_mission
 from swarmctl.planner.routes import plan
 
 

@@ -27,13 +27,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.flight_state import Reached, TrackPoint, VehicleState
 from swarmctl.link import UdpTransport
-from swarmctl.mission import Mission
+from swarmctl.mission.files import Mission
+from swarmctl.mission.route import Route
+from swarmctl.mission.upload import UploadPlan
 from swarmctl.outcome import HELD
 from swarmctl.preflight import Battery, Expected, problems
-from swarmctl.route import Route
 from swarmctl.tlog import TlogWriter
 from swarmctl.transport import CommandLink, GroundListener, LinkError, Transport
-from swarmctl.vehicle_missions import UploadPlan
 
 Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", "lost",
                  "timeout", "interrupted", "preflight"]

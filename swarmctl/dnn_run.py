@@ -23,9 +23,9 @@ from typing import Any
 from swarmctl.dnn_stage import DnnStage, Notify
 from swarmctl.dnn_tasks import TaskStream
 from swarmctl.errors import UserError
-from swarmctl.mission import Mission
+from swarmctl.mission.files import Mission
+from swarmctl.mission.route import Route
 from swarmctl.nodes import NodesRequest
-from swarmctl.route import Route
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N

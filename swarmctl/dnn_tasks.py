@@ -19,7 +19,7 @@ import numpy as np
 from policies.env import Assignment, DecisionState, EnvConfig, Outcome, SwarmEnv, execute
 from policies.env.assignment import LEADER
 from policies.system_model import SystemConfig
-from swarmctl.route import Route
+from swarmctl.mission.route import Route
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from swarmctl.controller import FlightRecord
 from swarmctl.flight_state import VehicleState
-from swarmctl.route_plot import tour_km
+from swarmctl.mission.route_plot import tour_km
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -17,13 +17,13 @@ from typing import Any
 
 from swarmctl.controller import Controller, ControllerConfig, FlightRecord, Notify, TargetHook
 from swarmctl.errors import UserError
-from swarmctl.flight_energy import flight_energy
-from swarmctl.mission import Mission
-from swarmctl.mission_builder import build_missions, hold_time_s
+from swarmctl.mission.builder import build_missions, hold_time_s
+from swarmctl.mission.files import Mission
+from swarmctl.mission.flight_energy import flight_energy
+from swarmctl.mission.route import Route
+from swarmctl.mission.upload import upload_plans
 from swarmctl.preflight import Expected
 from swarmctl.report import build_report
-from swarmctl.route import Route
-from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim import ports
 from vehicles_sim.params import battery_params
 from vehicles_sim.swarm import GCS_PORT, OFFBOARD_BASE_PORT

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.geo import geodetic_to_enu
+from swarmctl.mission.geo import geodetic_to_enu
 from swarmctl.odometer import Odometer
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED

@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from swarmctl.controller import FlightRecord
-from swarmctl.mission_builder import hold_time_s
+from swarmctl.mission.builder import hold_time_s
 from swarmctl.outcome import outcome
 
 SCHEMA = 1

@@ -16,7 +16,7 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.mission_items import MissionItem
+from swarmctl.mission.items import MissionItem
 from swarmctl.tlog import TlogWriter
 
 OnMessage = Callable[[mavlink.MAVLink_message, float], None]

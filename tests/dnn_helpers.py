@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from swarmctl.controller import TargetReached
-from swarmctl.mission import Mission, load_mission
+from swarmctl.mission.files import Mission, load_mission
 
 DEMO = Path(__file__).parent.parent / "missions" / "demo.yaml"
 

@@ -21,11 +21,11 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.flight_energy import DEFAULT_BATTERY_WH
 from swarmctl.flight_run import PARKING_SPACING_M
-from swarmctl.geo import enu_to_geodetic
-from swarmctl.mission import Mission
-from swarmctl.mission_items import (
+from swarmctl.mission.files import Mission
+from swarmctl.mission.flight_energy import DEFAULT_BATTERY_WH
+from swarmctl.mission.geo import enu_to_geodetic
+from swarmctl.mission.items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,

@@ -54,7 +54,7 @@ def test_no_package_code_unpickles() -> None:
 
 def test_the_checkers_see_a_forbidden_import_and_an_unpickle(tmp_path: Path) -> None:
     probe = tmp_path / "probe.py"
-    probe.write_text("import os\nfrom swarmctl.mission import load_mission\nimport pickle\n"
+    probe.write_text("import os\nfrom swarmctl.mission.files import load_mission\nimport pickle\n"
                      "x = pickle.loads(b'')\n")
     assert imported_packages(probe) == {"os", "swarmctl", "pickle"}
     assert unsafe_calls(probe) == [f"{probe}:4 pickle.loads"]

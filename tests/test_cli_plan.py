@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from swarmctl.cli import main
-from swarmctl.mission import load_mission
+from swarmctl.mission.files import load_mission
 from vehicles_sim.swarm import DEFAULT_HOME
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,8 +145,8 @@ def test_a_failing_write_leaves_the_old_outputs_whole(tmp_path: Path) -> None:
     import dataclasses
     import math
 
-    from swarmctl.mission import load_mission
-    from swarmctl.plan_outputs import write_plan_outputs
+    from swarmctl.mission.files import load_mission
+    from swarmctl.mission.plan_outputs import write_plan_outputs
     from swarmctl.planner.routes import plan
 
     mission = load_mission(ROOT / "missions" / "demo.yaml")
@@ -163,8 +163,8 @@ def test_a_flight_no_vehicle_could_finish_is_flagged(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Issue 17, case 10: the paper's W = 50 route is about 576 Wh of flight, and the
     vehicles' default 100 Wh battery turns home at 20 %. It is still planned, and said."""
-    from swarmctl.flight_energy import flight_energy
-    from swarmctl.mission import load_mission
+    from swarmctl.mission.files import load_mission
+    from swarmctl.mission.flight_energy import flight_energy
     from swarmctl.planner.routes import plan
 
     assert main(["plan", str(ROOT / "missions" / "paper-w50.yaml"), "--out", str(tmp_path)]) == 0

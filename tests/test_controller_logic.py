@@ -21,15 +21,15 @@ from swarmctl.controller import (
     TargetHook,
     TargetReached,
 )
-from swarmctl.flight_energy import flight_energy
 from swarmctl.flight_run import PARKING_SPACING_M
-from swarmctl.mission import parse_mission
-from swarmctl.mission_builder import build_missions
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import parse_mission
+from swarmctl.mission.flight_energy import flight_energy
+from swarmctl.mission.upload import upload_plans
 from swarmctl.outcome import HELD
 from swarmctl.planner.routes import plan
 from swarmctl.preflight import Expected
 from swarmctl.report import build_report
-from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim.swarm import GCS_PORT, OFFBOARD_BASE_PORT
 
 MISSION = parse_mission("""

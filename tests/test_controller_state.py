@@ -6,7 +6,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.flight_state import VehicleState
-from swarmctl.geo import enu_to_geodetic
+from swarmctl.mission.geo import enu_to_geodetic
 
 ORIGIN = (47.397742, 8.545594, 0.0)
 FLOWN = (1, 3, 4, 5)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from swarmctl.geo import enu_to_geodetic, geodetic_to_enu
+from swarmctl.mission.geo import enu_to_geodetic, geodetic_to_enu
 
 A = 6378137.0
 """WGS84 semi-major axis."""

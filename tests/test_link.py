@@ -9,15 +9,15 @@ import pytest
 from conftest import free_udp_port, free_udp_port_block
 
 from swarmctl.link import LinkError, SwarmLink
-from swarmctl.mission import parse_mission
-from swarmctl.mission_builder import build_missions
-from swarmctl.mission_items import MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF
-from swarmctl.planner.routes import plan
-from swarmctl.vehicle_missions import (
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import parse_mission
+from swarmctl.mission.items import MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF
+from swarmctl.mission.upload import (
     MAV_CMD_DO_CHANGE_SPEED,
     mission_difference,
     upload_plans,
 )
+from swarmctl.planner.routes import plan
 from vehicles_sim.groundstation import GroundStation
 from vehicles_sim.swarm import Swarm, SwarmConfig
 

@@ -101,7 +101,7 @@ def test_a_swarmctl_plan_file_flown_from_mavproxy_cruises_at_the_missions_speed(
     """`swarmctl plan` used to write the files without the DO_CHANGE_SPEED item `run`
     uploads: flown from MAVProxy, the vehicle kept its 10 m/s default instead of 20."""
     from swarmctl.cli import main
-    from swarmctl.mission import load_mission
+    from swarmctl.mission.files import load_mission
 
     mission_file = Path(__file__).resolve().parents[1] / "missions" / "demo.yaml"
     assert main(["plan", str(mission_file), "--out", str(tmp_path)]) == 0

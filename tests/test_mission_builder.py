@@ -6,18 +6,18 @@ from pathlib import Path
 
 import pytest
 
-from swarmctl.geo import geodetic_to_enu
-from swarmctl.mission import MAX_TARGETS, UPLOAD_EXTRA_ITEMS, Mission, load_mission
-from swarmctl.mission_builder import build_missions, formation_offsets, hold_time_s
-from swarmctl.mission_items import (
+from swarmctl.mission.builder import build_missions, formation_offsets, hold_time_s
+from swarmctl.mission.files import MAX_TARGETS, UPLOAD_EXTRA_ITEMS, Mission, load_mission
+from swarmctl.mission.geo import geodetic_to_enu
+from swarmctl.mission.items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     item_at,
 )
+from swarmctl.mission.upload import upload_plans
 from swarmctl.planner.routes import plan
-from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim.mission import DEFAULT_CAPACITY
 
 ROOT = Path(__file__).resolve().parents[1]

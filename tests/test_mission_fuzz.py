@@ -22,7 +22,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swarmctl.errors import MissionFileError
-from swarmctl.mission import MAX_MISSION_BYTES, MAX_TARGETS, Mission, load_mission, parse_mission
+from swarmctl.mission.files import (
+    MAX_MISSION_BYTES,
+    MAX_TARGETS,
+    Mission,
+    load_mission,
+    parse_mission,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 NAME = "broken.yaml"
@@ -254,7 +260,7 @@ def test_a_target_given_in_lat_lon_is_flown_to_where_it_is() -> None:
     point 12 m from the ground point; the waypoint is the ground point."""
     from pymap3d.vincenty import vdist, vreckon
 
-    from swarmctl.mission_builder import vehicle_items
+    from swarmctl.mission.builder import vehicle_items
     from swarmctl.planner.routes import plan
 
     o = VALID["origin"]

@@ -9,9 +9,9 @@ import pytest
 from pymavlink import mavwp
 
 from swarmctl.errors import UserError
-from swarmctl.mission import load_mission
-from swarmctl.mission_builder import build_missions
-from swarmctl.plan_files import (
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import load_mission
+from swarmctl.mission.plan_files import (
     Home,
     import_route,
     read_qgc_plan,

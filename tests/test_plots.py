@@ -15,11 +15,11 @@ from matplotlib.text import Annotation
 from swarmctl.controller import FlightRecord
 from swarmctl.flight_plot import flight_figure
 from swarmctl.flight_state import TrackPoint, VehicleState
-from swarmctl.mission import load_mission
-from swarmctl.mission_builder import build_missions
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import load_mission
+from swarmctl.mission.route_plot import marker_area, marker_scale, route_figure
+from swarmctl.mission.upload import upload_plan
 from swarmctl.planner.routes import plan
-from swarmctl.route_plot import marker_area, marker_scale, route_figure
-from swarmctl.vehicle_missions import upload_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from swarmctl.controller import FlightRecord, Outcome, TargetReached
 from swarmctl.flight_state import Reached, VehicleState
-from swarmctl.mission import parse_mission
-from swarmctl.mission_builder import build_missions
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import parse_mission
+from swarmctl.mission.upload import upload_plans
 from swarmctl.planner.routes import plan
 from swarmctl.report import build_report
-from swarmctl.vehicle_missions import upload_plans
 
 MISSION = parse_mission("""
 name: report-test

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from swarmctl.flight_energy import DEFAULT_BATTERY_WH
+from swarmctl.mission.flight_energy import DEFAULT_BATTERY_WH
 from tests.conftest import free_udp_port, free_udp_port_block
 from tests.mission_texts import two_vehicles
 

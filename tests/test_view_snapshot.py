@@ -9,11 +9,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from swarmctl.controller import FlightRecord, Outcome
 from swarmctl.flight_state import VehicleState
-from swarmctl.geo import enu_to_geodetic
-from swarmctl.mission import load_mission
-from swarmctl.mission_builder import build_missions
-from swarmctl.route import Route, Stop
-from swarmctl.vehicle_missions import upload_plans
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import load_mission
+from swarmctl.mission.geo import enu_to_geodetic
+from swarmctl.mission.route import Route, Stop
+from swarmctl.mission.upload import upload_plans
 from swarmctl.view.snapshot import RunState, snapshot
 from tests.mission_texts import two_vehicles
 

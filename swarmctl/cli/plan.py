@@ -11,7 +11,7 @@ from rich.table import Table
 
 from swarmctl.cli.console import echo_json, make_console
 from swarmctl.errors import UserError
-from swarmctl.route import Route
+from swarmctl.mission.route import Route
 
 PAPER_SIZES = (10, 20, 30, 40, 50)
 LARGE = {200: (5, 3.0, 10), 1000: (3, 10.0, 3)}
@@ -30,9 +30,9 @@ LARGE = {200: (5, 3.0, 10), 1000: (3, 10.0, 3)}
               "table (warnings go to stderr).")
 def plan_cmd(file: Path, out: Path, method: str | None, as_json: bool) -> None:
     """Plan the route of mission FILE and write it for QGroundControl and MAVProxy."""
-    from swarmctl.flight_energy import flight_energy
-    from swarmctl.mission import load_mission
-    from swarmctl.plan_outputs import gain_pct, plan_json, write_plan_outputs
+    from swarmctl.mission.files import load_mission
+    from swarmctl.mission.flight_energy import flight_energy
+    from swarmctl.mission.plan_outputs import gain_pct, plan_json, write_plan_outputs
     from swarmctl.planner.routes import plan
 
     mission = load_mission(file)
@@ -98,7 +98,7 @@ def missions() -> None:
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 def generate(targets: int, seed: int, vehicles: int, name: str | None, out: Path) -> None:
     """Write the paper's scenario: W targets in 12 km x 12 km, tasks uniform in [0, 80] GB."""
-    from swarmctl.mission import Mission, parse_mission, to_yaml
+    from swarmctl.mission.files import Mission, parse_mission, to_yaml
     from swarmctl.planner.instances import paper_instance
     from vehicles_sim.swarm import DEFAULT_HOME
 

@@ -28,7 +28,7 @@ FAITHFUL_PCT = 2.0
 
 
 def _route(mission: Any, route_file: Path | None) -> Any:
-    from swarmctl.plan_files import import_route
+    from swarmctl.mission.plan_files import import_route
     from swarmctl.planner.routes import plan
 
     return import_route(route_file, mission) if route_file else plan(mission)
@@ -212,10 +212,10 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     failsafe level. Exit code: 0 when every vehicle completed and every target was reached,
     1 when the mission failed, 2 for bad input, 3 when the preflight refused, 130 when
     interrupted (Ctrl-C, SIGTERM)."""
-    from swarmctl.flight_energy import flight_energy
     from swarmctl.flight_run import RunOptions, write_outputs
-    from swarmctl.mission import load_mission
-    from swarmctl.plan_outputs import write_plan_outputs
+    from swarmctl.mission.files import load_mission
+    from swarmctl.mission.flight_energy import flight_energy
+    from swarmctl.mission.plan_outputs import write_plan_outputs
     from swarmctl.planner.routes import plan
     from vehicles_sim.signing import load_signing_key
 
@@ -404,7 +404,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
     simulated duration within 2 % of the slowest speed-up's.
     """
     from swarmctl.flight_run import RunOptions, execute
-    from swarmctl.mission import load_mission
+    from swarmctl.mission.files import load_mission
     from swarmctl.planner.routes import plan
     from swarmctl.report import build_report
 

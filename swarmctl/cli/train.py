@@ -29,7 +29,7 @@ SWEEPS = {
 
 def planned_route(mission_file: Path) -> tuple[int, tuple[tuple[float, float, float], ...]]:
     """(N, the planner's route as plain data) for a mission file: `policies` never plans."""
-    from swarmctl.mission import load_mission
+    from swarmctl.mission.files import load_mission
     from swarmctl.planner.routes import plan
 
     mission = load_mission(mission_file)

@@ -12,7 +12,7 @@ from swarmctl.cli.console import echo_json, make_console
 from swarmctl.errors import MissionFileError
 
 if TYPE_CHECKING:
-    from swarmctl.mission import Mission
+    from swarmctl.mission.files import Mission
 
 
 @click.command("validate")
@@ -21,7 +21,7 @@ if TYPE_CHECKING:
               help="Print one JSON object on stdout, for an invalid file too (exit code 2).")
 def validate(file: Path, as_json: bool) -> None:
     """Check a mission FILE; exit code 2 with one message naming file, field and line."""
-    from swarmctl.mission import load_mission
+    from swarmctl.mission.files import load_mission
 
     try:
         mission = load_mission(file)

@@ -1,7 +1,7 @@
 """The path planner (Section 5): F of Eqs. 24-26, Algorithm 1, and the baselines it is judged by.
 
 `solve` works on a `Problem` (plain arrays); `plan` takes a validated mission and returns a
-`swarmctl.route.Route`. Everything is deterministic for a given seed, except `reference` and
+`swarmctl.mission.route.Route`. Everything is deterministic for a given seed, except `reference` and
 `best`, which are bounded by wall-clock time.
 """
 

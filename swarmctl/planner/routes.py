@@ -6,9 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from swarmctl.mission import Mission
+from swarmctl.mission.files import Mission
+from swarmctl.mission.route import ORIGIN_ID, Leg, Route, Stop
 from swarmctl.planner import Problem, Settings, fitness, leg_terms, solve
-from swarmctl.route import ORIGIN_ID, Leg, Route, Stop
 
 
 def problem_of(mission: Mission) -> Problem:

@@ -23,10 +23,10 @@ from pymavlink import mavutil
 from swarmctl.controller import Outcome
 from swarmctl.errors import UserError
 from swarmctl.flight_state import VehicleState
-from swarmctl.mission_items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MissionItem
-from swarmctl.plan_files import read_qgc_plan
-from swarmctl.route import Route, Stop
-from swarmctl.vehicle_missions import UploadPlan
+from swarmctl.mission.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MissionItem
+from swarmctl.mission.plan_files import read_qgc_plan
+from swarmctl.mission.route import Route, Stop
+from swarmctl.mission.upload import UploadPlan
 from swarmctl.view.snapshot import RunState, snapshot
 
 AUTOPILOT = 1

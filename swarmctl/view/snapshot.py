@@ -15,8 +15,8 @@ from typing import Any
 
 from swarmctl.controller import ControllerConfig, FlightRecord, Outcome
 from swarmctl.flight_state import TrackPoint, VehicleState
-from swarmctl.route import Route
-from swarmctl.vehicle_missions import UploadPlan
+from swarmctl.mission.route import Route
+from swarmctl.mission.upload import UploadPlan
 
 SCHEMA = 1
 TRACK_POINTS = 120

@@ -9,14 +9,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from swarmctl.flight_energy import FlightEnergy
-from swarmctl.mission import Mission
-from swarmctl.mission_builder import build_missions
-from swarmctl.mission_items import MissionItem
-from swarmctl.plan_files import Home, write_qgc_plan, write_wpl
-from swarmctl.route import Route
-from swarmctl.route_plot import write_route_png
-from swarmctl.vehicle_missions import UploadPlan, upload_plan
+from swarmctl.mission.builder import build_missions
+from swarmctl.mission.files import Mission
+from swarmctl.mission.flight_energy import FlightEnergy
+from swarmctl.mission.items import MissionItem
+from swarmctl.mission.plan_files import Home, write_qgc_plan, write_wpl
+from swarmctl.mission.route import Route
+from swarmctl.mission.route_plot import write_route_png
+from swarmctl.mission.upload import UploadPlan, upload_plan
 
 FILES = ("plan.json", "route.png", "mission.plan", "mission.waypoints")
 

@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from swarmctl.errors import UserError
-from swarmctl.geo import geodetic_to_enu
-from swarmctl.mission import Mission
-from swarmctl.mission_items import (
+from swarmctl.mission.files import Mission
+from swarmctl.mission.geo import geodetic_to_enu
+from swarmctl.mission.items import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -25,7 +25,7 @@ from swarmctl.mission_items import (
     MissionItem,
     to_deg_e7,
 )
-from swarmctl.route import Route
+from swarmctl.mission.route import Route
 
 WPL_HEADER = "QGC WPL 110"
 _TO_FILE_FRAME = {MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT}

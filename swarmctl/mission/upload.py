@@ -17,9 +17,9 @@ import math
 import struct
 from dataclasses import dataclass, replace
 
-from swarmctl.mission import Mission
-from swarmctl.mission_builder import VehicleMission
-from swarmctl.mission_items import (
+from swarmctl.mission.builder import VehicleMission
+from swarmctl.mission.files import Mission
+from swarmctl.mission.items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
@@ -27,7 +27,7 @@ from swarmctl.mission_items import (
     MissionItem,
     to_deg_e7,
 )
-from swarmctl.route import Route
+from swarmctl.mission.route import Route
 
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_FRAME_MISSION = 2

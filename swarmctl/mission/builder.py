@@ -14,9 +14,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from swarmctl.geo import ground_to_geodetic
-from swarmctl.mission import Mission
-from swarmctl.mission_items import (
+from swarmctl.mission.files import Mission
+from swarmctl.mission.geo import ground_to_geodetic
+from swarmctl.mission.items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
@@ -24,7 +24,7 @@ from swarmctl.mission_items import (
     MissionItem,
     item_at,
 )
-from swarmctl.route import Route
+from swarmctl.mission.route import Route
 
 
 @dataclass(frozen=True)

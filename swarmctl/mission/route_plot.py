@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swarmctl.route import Route
+from swarmctl.mission.route import Route
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

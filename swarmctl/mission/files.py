@@ -23,7 +23,7 @@ from pydantic import (
 )
 
 from swarmctl.errors import MissionFileError
-from swarmctl.geo import geodetic_to_enu
+from swarmctl.mission.geo import geodetic_to_enu
 from vehicles_sim.mission import DEFAULT_CAPACITY
 
 UPLOAD_EXTRA_ITEMS = 4

@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from policies.system_model import propulsion_power
-from swarmctl.mission import Mission
-from swarmctl.route import Route
+from swarmctl.mission.files import Mission
+from swarmctl.mission.route import Route
 from vehicles_sim.params import MAH_TO_WH, SPECS_BY_NAME, battery_pct
 
 DEFAULT_BATTERY_WH = SPECS_BY_NAME["BATT_CAPACITY"].default * MAH_TO_WH
