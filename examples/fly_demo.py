@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from swarmctl.flight_run import RunOptions, execute, write_outputs
+from swarmctl.flight.run import RunOptions, execute, write_outputs
 from swarmctl.mission.files import load_mission
 from swarmctl.planner.routes import plan
 

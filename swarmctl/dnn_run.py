@@ -5,7 +5,7 @@ computer): its peer session is the hub every vehicle links to (or it is a client
 router), it holds the leader's `PolicySlot` and answers pushes for vehicle 0. In-process
 runs add the vehicles' compute nodes here (`InProcessFleet`); with `--processes` they are
 the vehicle processes, with `--nodes` the `swarmctl node` vehicles found on the router
-(`swarmctl.nodes`). `bus.json` in the output directory tells `swarmctl policy` where the
+(`swarmctl.flight.nodes`). `bus.json` in the output directory tells `swarmctl policy` where the
 run is.
 """
 
@@ -23,9 +23,9 @@ from typing import Any
 from swarmctl.dnn_stage import DnnStage, Notify
 from swarmctl.dnn_tasks import TaskStream
 from swarmctl.errors import UserError
+from swarmctl.flight.nodes import NodesRequest
 from swarmctl.mission.files import Mission
 from swarmctl.mission.route import Route
-from swarmctl.nodes import NodesRequest
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
@@ -181,7 +181,7 @@ class DnnRun:
         self.credentials: Any = None
         """The run's `BusCredentials` (None: a router run without them, unauthenticated)."""
         self.nodes: Any = None
-        """The `swarmctl node` vehicles flown (`swarmctl.nodes.JoinedNodes`), with --nodes."""
+        """The `swarmctl node` vehicles flown (`flight.nodes.JoinedNodes`), with --nodes."""
 
     def __enter__(self) -> DnnRun:
         try:
@@ -192,7 +192,7 @@ class DnnRun:
         return self
 
     def _open(self) -> None:
-        from swarmctl.nodes import JoinedNodes, refuse_if_announced
+        from swarmctl.flight.nodes import JoinedNodes, refuse_if_announced
         from vehicles_sim.bus.auth import BusCredentials
         from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
         from vehicles_sim.bus.nodes import DnnJoin

@@ -32,8 +32,8 @@ import zenoh
 
 from policies.env import Assignment, Outcome
 from policies.env.assignment import LEADER
-from swarmctl.controller import TargetReached
 from swarmctl.dnn_tasks import Task, TaskStream
+from swarmctl.flight.controller import TargetReached
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg
 from vehicles_sim.bus.codec import TensorFrame, decode_tensors

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from swarmctl.controller import TargetReached
+from swarmctl.flight.controller import TargetReached
 from swarmctl.mission.files import Mission, load_mission
 
 DEMO = Path(__file__).parent.parent / "missions" / "demo.yaml"

@@ -21,7 +21,9 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.flight_run import PARKING_SPACING_M
+from swarmctl.flight.run import PARKING_SPACING_M
+from swarmctl.flight.tlog import TlogWriter
+from swarmctl.flight.transport import LinkError, OnMessage
 from swarmctl.mission.files import Mission
 from swarmctl.mission.flight_energy import DEFAULT_BATTERY_WH
 from swarmctl.mission.geo import enu_to_geodetic
@@ -31,8 +33,6 @@ from swarmctl.mission.items import (
     MAV_CMD_NAV_WAYPOINT,
     MissionItem,
 )
-from swarmctl.tlog import TlogWriter
-from swarmctl.transport import LinkError, OnMessage
 from vehicles_sim.params import battery_params
 
 TICK_S = 0.02

@@ -16,12 +16,12 @@ from conftest import free_udp_port_block
 from pymavlink import mavutil
 
 from policies.system_model import RotorcraftParams, propulsion_power
-from swarmctl.controller import Controller, ControllerConfig, TargetReached
+from swarmctl.flight.controller import Controller, ControllerConfig, TargetReached
+from swarmctl.flight.report import build_report
 from swarmctl.mission.builder import build_missions, hold_time_s
 from swarmctl.mission.files import parse_mission
 from swarmctl.mission.upload import upload_plans
 from swarmctl.planner.routes import plan
-from swarmctl.report import build_report
 from vehicles_sim.faults import FaultSpec
 from vehicles_sim.params import SPECS_BY_NAME
 from vehicles_sim.swarm import Swarm, SwarmConfig

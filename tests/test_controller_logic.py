@@ -14,22 +14,22 @@ from typing import Any
 import pytest
 from scripted_link import FAILSAFE_TEXT, Script, ScriptedTransport
 
-from swarmctl.controller import (
+from swarmctl.flight.controller import (
     Controller,
     ControllerConfig,
     FlightRecord,
     TargetHook,
     TargetReached,
 )
-from swarmctl.flight_run import PARKING_SPACING_M
+from swarmctl.flight.outcome import HELD
+from swarmctl.flight.preflight import Expected
+from swarmctl.flight.report import build_report
+from swarmctl.flight.run import PARKING_SPACING_M
 from swarmctl.mission.builder import build_missions
 from swarmctl.mission.files import parse_mission
 from swarmctl.mission.flight_energy import flight_energy
 from swarmctl.mission.upload import upload_plans
-from swarmctl.outcome import HELD
 from swarmctl.planner.routes import plan
-from swarmctl.preflight import Expected
-from swarmctl.report import build_report
 from vehicles_sim.swarm import GCS_PORT, OFFBOARD_BASE_PORT
 
 MISSION = parse_mission("""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.flight_state import VehicleState
+from swarmctl.flight.state import VehicleState
 from swarmctl.mission.geo import enu_to_geodetic
 
 ORIGIN = (47.397742, 8.545594, 0.0)

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from swarmctl.dnn_run import BusOptions, DnnRun
+from swarmctl.flight.processes import FleetLayout, VehicleProcesses
 from swarmctl.planner.routes import plan
-from swarmctl.processes import FleetLayout, VehicleProcesses
 from tests.dnn_helpers import demo_mission, reached
 
 pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:The given buffer")]

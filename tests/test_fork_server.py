@@ -15,7 +15,7 @@ import zenoh
 from pymavlink.dialects.v20 import common as mavlink
 
 from swarmctl.errors import UserError
-from swarmctl.processes import FleetLayout, VehicleProcesses, ready_timeout
+from swarmctl.flight.processes import FleetLayout, VehicleProcesses, ready_timeout
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.config import any_port_endpoint, free_tcp_endpoint, peer_config
 from vehicles_sim.bus.session import open_session

@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 from conftest import free_udp_port, free_udp_port_block
 
-from swarmctl.link import LinkError, SwarmLink
+from swarmctl.flight.link import LinkError, SwarmLink
 from swarmctl.mission.builder import build_missions
 from swarmctl.mission.files import parse_mission
 from swarmctl.mission.items import MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF
@@ -104,7 +104,7 @@ async def test_the_ground_port_asks_for_a_receive_buffer_for_the_whole_swarm() -
     import socket
     from pathlib import Path
 
-    from swarmctl.link import GROUND_RCVBUF, UdpTransport
+    from swarmctl.flight.link import GROUND_RCVBUF, UdpTransport
 
     monitor = await UdpTransport().listen(free_udp_port(), lambda msg, wall: None, None,
                                           "127.0.0.1", None)

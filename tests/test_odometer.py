@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from swarmctl.odometer import Odometer
+from swarmctl.flight.odometer import Odometer
 
 CORNERS = [(400.0, 0.0), (400.0, 500.0), (-200.0, 300.0)]
 LEGS = 400.0 + 500.0 + math.hypot(600.0, 200.0) + math.hypot(200.0, 300.0)

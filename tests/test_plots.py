@@ -12,9 +12,9 @@ from matplotlib.artist import Artist
 from matplotlib.figure import Figure
 from matplotlib.text import Annotation
 
-from swarmctl.controller import FlightRecord
-from swarmctl.flight_plot import flight_figure
-from swarmctl.flight_state import TrackPoint, VehicleState
+from swarmctl.flight.controller import FlightRecord
+from swarmctl.flight.plot import flight_figure
+from swarmctl.flight.state import TrackPoint, VehicleState
 from swarmctl.mission.builder import build_missions
 from swarmctl.mission.files import load_mission
 from swarmctl.mission.route_plot import marker_area, marker_scale, route_figure

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from swarmctl.flight_state import TrackPoint, VehicleState
-from swarmctl.outcome import HELD, outcome
-from swarmctl.preflight import Battery, Expected, problems
+from swarmctl.flight.outcome import HELD, outcome
+from swarmctl.flight.preflight import Battery, Expected, problems
+from swarmctl.flight.state import TrackPoint, VehicleState
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 BATTERY = Battery(capacity_wh=100.0, failsafe_pct=20.0)

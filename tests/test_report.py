@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from swarmctl.controller import FlightRecord, Outcome, TargetReached
-from swarmctl.flight_state import Reached, VehicleState
+from swarmctl.flight.controller import FlightRecord, Outcome, TargetReached
+from swarmctl.flight.report import build_report
+from swarmctl.flight.state import Reached, VehicleState
 from swarmctl.mission.builder import build_missions
 from swarmctl.mission.files import parse_mission
 from swarmctl.mission.upload import upload_plans
 from swarmctl.planner.routes import plan
-from swarmctl.report import build_report
 
 MISSION = parse_mission("""
 name: report-test

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.processes import FleetLayout
-from swarmctl.signing_relay import Signer, SigningRelay, Verifier
+from swarmctl.flight.processes import FleetLayout
+from swarmctl.flight.signing_relay import Signer, SigningRelay, Verifier
 from tests.conftest import free_udp_port, free_udp_port_block
 from tests.test_run import MISSION, _run
 from vehicles_sim.signing import SignedParser, SigningState

@@ -7,7 +7,7 @@ import struct
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.tlog import TlogWriter, record
+from swarmctl.flight.tlog import TlogWriter, record
 
 
 def _packet(seq: int, sysid: int) -> bytes:

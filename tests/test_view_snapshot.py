@@ -7,8 +7,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.controller import FlightRecord, Outcome
-from swarmctl.flight_state import VehicleState
+from swarmctl.flight.controller import FlightRecord, Outcome
+from swarmctl.flight.state import VehicleState
 from swarmctl.mission.builder import build_missions
 from swarmctl.mission.files import load_mission
 from swarmctl.mission.geo import enu_to_geodetic

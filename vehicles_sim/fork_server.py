@@ -7,7 +7,7 @@ reach, and forks every vehicle from there: they share the interpreter, torch and
 model's weights copy-on-write. It opens no zenoh session and starts no thread (checked
 before each fork), since a forked child inherits no thread but every lock they held.
 
-It talks to `swarmctl.processes` in lines. On stdin: `spawn I`, `send I HOST:PORT ...`
+It talks to `swarmctl.flight.processes` in lines. On stdin: `spawn I`, `send I HOST:PORT ...`
 (forwarded to vehicle I's control pipe: where it sends MAVLink), `signal I SIGNUM`. On
 stdout (a pipe only this protocol writes; stray prints go to stderr): `up`, `spawned I
 PID`, `ready I HOST:PORT` (written by the vehicle itself), `exited I CODE` (negative: the

@@ -72,8 +72,8 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
     With a DNN stage, every vehicle must be on the bus before the flight starts, and the
     stage's summary joins the record. `web_view` ([HOST:]PORT) also serves the browser
     view (swarmctl.view) on this loop until the flight ends."""
-    from swarmctl.flight_run import execute
-    from swarmctl.live_view import LiveView
+    from swarmctl.flight.live_view import LiveView
+    from swarmctl.flight.run import execute
 
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -212,7 +212,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
     failsafe level. Exit code: 0 when every vehicle completed and every target was reached,
     1 when the mission failed, 2 for bad input, 3 when the preflight refused, 130 when
     interrupted (Ctrl-C, SIGTERM)."""
-    from swarmctl.flight_run import RunOptions, write_outputs
+    from swarmctl.flight.run import RunOptions, write_outputs
     from swarmctl.mission.files import load_mission
     from swarmctl.mission.flight_energy import flight_energy
     from swarmctl.mission.plan_outputs import write_plan_outputs
@@ -270,7 +270,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
                                   f"{escape(stage.not_learned)}", highlight=False)
             joined = stage.nodes if stage is not None else None
             if request is not None and joined is None:
-                from swarmctl.nodes import nodes_without_dnn
+                from swarmctl.flight.nodes import nodes_without_dnn
 
                 assert router is not None
                 joined = stack.enter_context(nodes_without_dnn(mission, router,
@@ -331,11 +331,11 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
 
 def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]:
     """`--nodes`: the controller listens as `--attach` does, on free ports unless pinned,
-    and the join tells every vehicle where (`swarmctl.nodes`)."""
+    and the join tells every vehicle where (`swarmctl.flight.nodes`)."""
     from dataclasses import replace
 
-    from swarmctl.flight_run import listening_ports
-    from swarmctl.nodes import NodesRequest
+    from swarmctl.flight.nodes import NodesRequest
+    from swarmctl.flight.run import listening_ports
 
     if opts.host in ("0.0.0.0", "::", ""):
         raise UserError(f"--mavlink-host {opts.host!r}: with --nodes, name the address the "
@@ -348,12 +348,12 @@ def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]
 @contextlib.contextmanager
 def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | None,
                        ready_timeout: float | None) -> Iterator[Any]:
-    """Start one process per vehicle (`swarmctl.processes`); yield the options that attach
+    """Start one process per vehicle (`swarmctl.flight.processes`); yield the options that attach
     to them, on the ports picked once every vehicle was up."""
     from dataclasses import replace
 
-    from swarmctl.flight_run import PARKING_SPACING_M
-    from swarmctl.processes import FleetLayout, VehicleProcesses
+    from swarmctl.flight.processes import FleetLayout, VehicleProcesses
+    from swarmctl.flight.run import PARKING_SPACING_M
     from vehicles_sim.bus.config import free_tcp_endpoint
     from vehicles_sim.params import battery_params
 
@@ -403,10 +403,10 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
     Faithful: every vehicle completes, flown/planned ground distance within 2 % of 1, and
     simulated duration within 2 % of the slowest speed-up's.
     """
-    from swarmctl.flight_run import RunOptions, execute
+    from swarmctl.flight.report import build_report
+    from swarmctl.flight.run import RunOptions, execute
     from swarmctl.mission.files import load_mission
     from swarmctl.planner.routes import plan
-    from swarmctl.report import build_report
 
     try:
         factors = sorted(float(x) for x in speedups.split(","))

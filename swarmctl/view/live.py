@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from swarmctl.controller import FlightRecord
+from swarmctl.flight.controller import FlightRecord
 from swarmctl.view.server import ViewServer, parse_address
 from swarmctl.view.snapshot import RunState, snapshot
 

@@ -20,9 +20,9 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from swarmctl.controller import Outcome
 from swarmctl.errors import UserError
-from swarmctl.flight_state import VehicleState
+from swarmctl.flight.controller import Outcome
+from swarmctl.flight.state import VehicleState
 from swarmctl.mission.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MissionItem
 from swarmctl.mission.plan_files import read_qgc_plan
 from swarmctl.mission.route import Route, Stop

@@ -13,8 +13,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from swarmctl.controller import ControllerConfig, FlightRecord, Outcome
-from swarmctl.flight_state import TrackPoint, VehicleState
+from swarmctl.flight.controller import ControllerConfig, FlightRecord, Outcome
+from swarmctl.flight.state import TrackPoint, VehicleState
 from swarmctl.mission.route import Route
 from swarmctl.mission.upload import UploadPlan
 

@@ -6,7 +6,7 @@ are ground-track lengths in the mission's east/north frame, comparable with the 
 `planned_distance_m` (a horizontal tour); climbs and descents are not in them. Energy and
 battery are what each vehicle reports (BATTERY_STATUS, SYS_STATUS). The DNN stage's summary,
 when the run had one, is the `dnn` object (docs/dnn-stage.md). `outcome` is the run's
-result and the exit code `swarmctl run` ends with (`swarmctl.outcome`); `preflight` what the
+result and the exit code `swarmctl run` ends with (`swarmctl.flight.outcome`); `preflight` what the
 checks before arming found; `signing` whether the controller signed its MAVLink and how many
 frames it dropped for want of a good signature.
 """
@@ -15,9 +15,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from swarmctl.controller import FlightRecord
+from swarmctl.flight.controller import FlightRecord
+from swarmctl.flight.outcome import outcome
 from swarmctl.mission.builder import hold_time_s
-from swarmctl.outcome import outcome
 
 SCHEMA = 1
 

@@ -15,15 +15,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarmctl.controller import Controller, ControllerConfig, FlightRecord, Notify, TargetHook
 from swarmctl.errors import UserError
+from swarmctl.flight.controller import (
+    Controller,
+    ControllerConfig,
+    FlightRecord,
+    Notify,
+    TargetHook,
+)
+from swarmctl.flight.preflight import Expected
+from swarmctl.flight.report import build_report
 from swarmctl.mission.builder import build_missions, hold_time_s
 from swarmctl.mission.files import Mission
 from swarmctl.mission.flight_energy import flight_energy
 from swarmctl.mission.route import Route
 from swarmctl.mission.upload import upload_plans
-from swarmctl.preflight import Expected
-from swarmctl.report import build_report
 from vehicles_sim import ports
 from vehicles_sim.params import battery_params
 from vehicles_sim.swarm import GCS_PORT, OFFBOARD_BASE_PORT
@@ -131,7 +137,7 @@ async def execute(mission: Mission, route: Route, opts: RunOptions,
 def write_outputs(out: Path, record: FlightRecord, speedup: float) -> dict[str, Any]:
     """report.json and flight.png into `out` (the tlog was written during the flight)."""
     from swarmctl.atomic import replace_atomically
-    from swarmctl.flight_plot import write_flight_png
+    from swarmctl.flight.plot import write_flight_png
 
     report = build_report(record, speedup)
     text = json.dumps(report, indent=2) + "\n"

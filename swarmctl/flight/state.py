@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from swarmctl.flight.odometer import Odometer
 from swarmctl.mission.geo import geodetic_to_enu
-from swarmctl.odometer import Odometer
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 MISSION_STATE_COMPLETE = 5

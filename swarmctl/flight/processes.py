@@ -237,7 +237,7 @@ class VehicleProcesses:
 
     def _pick_ports(self) -> None:
         """The controller's MAVLink ports, chosen now that every vehicle has bound its own."""
-        from swarmctl.flight_run import free_udp_port_block
+        from swarmctl.flight.run import free_udp_port_block
 
         n = self.layout.vehicles
         if self.base_port is None:

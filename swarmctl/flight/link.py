@@ -28,11 +28,11 @@ from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from swarmctl.flight.signing_relay import SigningRelay, Verifier
+from swarmctl.flight.tlog import TlogWriter
+from swarmctl.flight.transport import LinkError, OnMessage
 from swarmctl.mission.items import MissionItem
 from swarmctl.mission.upload import mission_difference
-from swarmctl.signing_relay import SigningRelay, Verifier
-from swarmctl.tlog import TlogWriter
-from swarmctl.transport import LinkError, OnMessage
 
 if TYPE_CHECKING:
     from mavsdk.asyncio import Mavsdk, System

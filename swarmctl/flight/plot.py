@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swarmctl.controller import FlightRecord
-from swarmctl.flight_state import VehicleState
+from swarmctl.flight.controller import FlightRecord
+from swarmctl.flight.state import VehicleState
 from swarmctl.mission.route_plot import tour_km
 
 if TYPE_CHECKING:

@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from swarmctl.flight_state import GROUND_M, VehicleState
+from swarmctl.flight.state import GROUND_M, VehicleState
 from vehicles_sim.params import MAH_TO_WH, battery_pct
 
 HOME_TOLERANCE_M = 25.0

@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from swarmctl.controller import FlightRecord
+from swarmctl.flight.controller import FlightRecord
 
 
 def vehicle_table(record: FlightRecord) -> Table:

@@ -16,8 +16,8 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from swarmctl.flight.tlog import TlogWriter
 from swarmctl.mission.items import MissionItem
-from swarmctl.tlog import TlogWriter
 
 OnMessage = Callable[[mavlink.MAVLink_message, float], None]
 """Called with each message heard and its wall receive time (`time.monotonic()`)."""

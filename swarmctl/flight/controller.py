@@ -25,15 +25,15 @@ from typing import Any, Literal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.flight_state import Reached, TrackPoint, VehicleState
-from swarmctl.link import UdpTransport
+from swarmctl.flight.link import UdpTransport
+from swarmctl.flight.outcome import HELD
+from swarmctl.flight.preflight import Battery, Expected, problems
+from swarmctl.flight.state import Reached, TrackPoint, VehicleState
+from swarmctl.flight.tlog import TlogWriter
+from swarmctl.flight.transport import CommandLink, GroundListener, LinkError, Transport
 from swarmctl.mission.files import Mission
 from swarmctl.mission.route import Route
 from swarmctl.mission.upload import UploadPlan
-from swarmctl.outcome import HELD
-from swarmctl.preflight import Battery, Expected, problems
-from swarmctl.tlog import TlogWriter
-from swarmctl.transport import CommandLink, GroundListener, LinkError, Transport
 
 Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", "lost",
                  "timeout", "interrupted", "preflight"]
