@@ -15,7 +15,7 @@ import zenoh
 
 from policies.env.assignment import LEADER, Assignment
 from policies.models import build_model
-from swarmctl.dnn_run import BusOptions, DnnRun
+from swarmctl.dnn.setup import BusOptions, DnnRun
 from swarmctl.planner.routes import plan
 from tests.dnn_helpers import demo_mission, reached
 from vehicles_sim.bus import keys

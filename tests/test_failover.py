@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmctl.dnn_run import BusOptions, DnnRun
+from swarmctl.dnn.setup import BusOptions, DnnRun
 from swarmctl.flight.processes import FleetLayout, VehicleProcesses
 from swarmctl.planner.routes import plan
 from tests.dnn_helpers import demo_mission, reached

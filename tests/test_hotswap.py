@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from swarmctl.cli import app
-from swarmctl.dnn_run import BusOptions, DnnRun
+from swarmctl.dnn.setup import BusOptions, DnnRun
 from swarmctl.planner.routes import plan
 from tests.dnn_helpers import demo_mission, reached, write_checkpoint
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config

@@ -12,7 +12,7 @@ import pytest
 from policies.env import EnvConfig, SwarmEnv
 from policies.system_model import SystemConfig
 from swarmctl.cli import main
-from swarmctl.dnn_run import make_policy
+from swarmctl.dnn.setup import make_policy
 
 
 @pytest.fixture(scope="module")

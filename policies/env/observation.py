@@ -1,7 +1,7 @@
 """The agents' observation (the paper's Eq. 32), scaled to O(1).
 
 One function builds it from the swarm's state, so the environment and the live swarm
-(`swarmctl.dnn_tasks`) cannot drift apart. The paper's observation holds the task (l_t,
+(`swarmctl.dnn.tasks`) cannot drift apart. The paper's observation holds the task (l_t,
 kappa_t, l_completed, tau_t), every UAV's energy and memory, and the positions. What the
 oracle's decision also depends on, and the paper's list leaves out, is added so that a
 policy of the observation can in principle match it:

@@ -236,7 +236,7 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
 def _auto_policy(results: dict[str, Any], n_uavs: int) -> str | None:
     """The scored method `--policy auto` would decide with at this N: the fixed-size
     GDM-MADDPG where one was trained for the swarm, else the any-swarm policy it takes."""
-    from swarmctl.dnn_run import any_swarm_policy
+    from swarmctl.dnn.setup import any_swarm_policy
 
     if "gdm-maddpg" in results:
         return "gdm-maddpg"

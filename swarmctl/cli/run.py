@@ -259,7 +259,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         with contextlib.ExitStack() as stack:
             stage = None
             if dnn and mission.bus.tasks_per_target:
-                from swarmctl.dnn_run import DEFAULT_POLICY, BusOptions, DnnRun
+                from swarmctl.dnn.setup import DEFAULT_POLICY, BusOptions, DnnRun
 
                 bus = BusOptions(connect=router, policy=policy or DEFAULT_POLICY,
                                  policy_key=policy_key, processes=processes,

@@ -117,7 +117,7 @@ class FlightRecord:
     wall_s: float = 0.0
     interrupted: bool = False
     dnn: dict[str, Any] | None = None
-    """The DNN stage's summary (`swarmctl.dnn_stage`), when a run had one."""
+    """The DNN stage's summary (`swarmctl.dnn.stage`), when a run had one."""
     preflight: dict[int, list[str]] | None = None
     """What the preflight found wrong, by sysid (None: no preflight ran)."""
     forced: bool = False

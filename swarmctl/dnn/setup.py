@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarmctl.dnn_stage import DnnStage, Notify
-from swarmctl.dnn_tasks import TaskStream
+from swarmctl.dnn.stage import DnnStage, Notify
+from swarmctl.dnn.tasks import TaskStream
 from swarmctl.errors import UserError
 from swarmctl.flight.nodes import NodesRequest
 from swarmctl.mission.files import Mission

@@ -1,7 +1,7 @@
 """The leader's DNN stage: at every target, decide each task, run it on the swarm, collect.
 
 Hooked into the controller's per-target event (`TargetReached`). For each task of the data
-collected at the target (`dnn_tasks.TaskStream`) the leader runs the policy on every
+collected at the target (`tasks.TaskStream`) the leader runs the policy on every
 agent's observation, from its `PolicySlot` (so a hot-swap lands between two decisions and
 the version behind each is known), publishes the assignment to every UAV of the pipeline
 and the input tensor to the first (`Submitter`), and waits for the result on its result
@@ -32,7 +32,7 @@ import zenoh
 
 from policies.env import Assignment, Outcome
 from policies.env.assignment import LEADER
-from swarmctl.dnn_tasks import Task, TaskStream
+from swarmctl.dnn.tasks import Task, TaskStream
 from swarmctl.flight.controller import TargetReached
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg

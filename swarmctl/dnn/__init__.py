@@ -1,0 +1,7 @@
+"""The DNN stage of `swarmctl run`: split inference at each target the leader reaches.
+
+`tasks` turns the planned route into the task stream (`SwarmEnv` on the route), `stage`
+decides each task's split with the policy, dispatches it over zenoh and collects the result
+(re-planning when a follower is lost), and `setup` opens the run's bus session, policy slot
+and vehicles around a flight.
+"""
