@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from swarmctl.bench.bus_codec import LABELS, measure_codec
 from swarmctl.cli import main
-from vehicles_sim.bus.bench import LABELS, measure_codec
 
 
 @pytest.mark.slow

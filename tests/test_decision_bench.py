@@ -6,8 +6,8 @@ import json
 
 import torch
 
+from swarmctl.bench.decision import actor_clock
 from swarmctl.cli import main
-from swarmctl.cli.decision_bench import actor_clock
 
 
 def test_the_actor_clock_times_every_forward_call_and_lets_go_after() -> None:

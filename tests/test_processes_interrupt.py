@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmctl.processes_bench import VEHICLE_PREFIX, comm, descendants
+from swarmctl.bench.processes_pss import VEHICLE_PREFIX, comm, descendants
 from vehicles_sim.fork_server import SERVER_NAME
 
 pytestmark = pytest.mark.slow

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vehicles_sim.simbench import run_load
+from swarmctl.bench.sim_capacity import run_load
 
 
 def test_load_run_counts_positions_and_answers_uploads():

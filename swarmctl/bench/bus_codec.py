@@ -1,6 +1,6 @@
 """Codec throughput and latency between two OS processes: TCP, raw zenoh, our tensor codec.
 
-The sender (the calling process) spawns a receiver with `python -m vehicles_sim.bus.bench`.
+The sender (the calling process) spawns a receiver with `python -m swarmctl.bench.bus_codec`.
 The receiver turns every message into Python-owned data, as a compute node must (raw zenoh:
 `to_bytes()`; codec: `to_bytes()` then `decode_tensors`; TCP: `recv_into` a buffer), and
 answers each with a tiny ack. Throughput keeps `WINDOW` messages in flight; latency is the
@@ -57,7 +57,7 @@ def _row(transport: str, size: int, n: int, elapsed: float, rtts: list[float]) -
 
 
 def _spawn(*args: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, "-m", "vehicles_sim.bus.bench", *args])
+    return subprocess.Popen([sys.executable, "-m", "swarmctl.bench.bus_codec", *args])
 
 
 def _stop(proc: subprocess.Popen[bytes]) -> None:

@@ -48,7 +48,7 @@ class BenchOptions:
 
 def codec_section(opts: BenchOptions) -> list[Section]:
     """TCP socket, raw zenoh bytes and our tensor codec at 64 KB, 1 MB and 8 MB."""
-    from vehicles_sim.bus.bench import LABELS, WINDOW, measure_codec, rows_as_dicts
+    from swarmctl.bench.bus_codec import LABELS, WINDOW, measure_codec, rows_as_dicts
 
     rounds = opts.rounds
     rows = rows_as_dicts(measure_codec(list(CODEC_SIZES), rounds=rounds))
@@ -80,7 +80,7 @@ HOTSWAP_TARGET_MS = 200.0
 @contextmanager
 def _fleet(n: int, threads: int = 0) -> Iterator[Any]:
     """`n` follower processes with policy agents, keyed with the bench's own key."""
-    from vehicles_sim.compute.bench import KEY, Fleet
+    from swarmctl.bench.bus_fleet import KEY, Fleet
 
     with tempfile.TemporaryDirectory() as tmp:
         key_file = Path(tmp) / "policy.key"
@@ -95,7 +95,7 @@ def _fleet(n: int, threads: int = 0) -> Iterator[Any]:
 
 def split_section(opts: BenchOptions) -> list[Section]:
     """One YOLOv5s@640 task over 1, 2, 4, 8 follower processes against it whole here."""
-    from vehicles_sim.compute.bench import split_rows
+    from swarmctl.bench.bus_fleet import split_rows
 
     with _fleet(max(SPLIT_COUNTS), opts.threads) as fleet:
         rows, profile = split_rows(fleet, SPLIT_COUNTS, opts.rounds, opts.threads)
@@ -129,7 +129,7 @@ def split_section(opts: BenchOptions) -> list[Section]:
 
 def hotswap_section(opts: BenchOptions) -> list[Section]:
     """Signed push to the last ack of 8 follower processes and the leader."""
-    from vehicles_sim.compute.bench import hotswap_rows
+    from swarmctl.bench.bus_fleet import hotswap_rows
 
     rounds = opts.rounds
     with _fleet(8, opts.threads) as fleet:

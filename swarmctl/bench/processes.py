@@ -32,7 +32,7 @@ def processes_bench(sizes: str, speedup: float, timeout_s: float, work: Path | N
                     as_json: bool) -> None:
     """Fly a four-target mission with N vehicle processes per row: vehicles completed, DNN
     tasks lost, start-up time and PSS per vehicle process."""
-    from swarmctl.processes_bench import rows_as_json, run_one
+    from swarmctl.bench.processes_pss import rows_as_json, run_one
 
     try:
         ns = [int(x) for x in sizes.split(",")]

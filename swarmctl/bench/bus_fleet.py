@@ -345,7 +345,7 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
 
 
 def main() -> None:
-    """`python -m vehicles_sim.compute.bench`: both tables as JSON (for a quick look)."""
+    """`python -m swarmctl.bench.bus_fleet`: both tables as JSON (for a quick look)."""
     import json
 
     with tempfile.NamedTemporaryFile() as key:
