@@ -14,13 +14,14 @@ import zenoh
 
 from policies.env.assignment import Assignment
 from policies.models import build_model
+from swarmctl.dnn.submit import Submitter
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg, encode_assignment
 from vehicles_sim.bus.codec import TensorFrame, decode_tensors, encode_tensors
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.session import declare_subscriber, open_session
-from vehicles_sim.compute.node import ComputeNode, Submitter
+from vehicles_sim.compute.node import ComputeNode
 
 RUN = "compute-test"
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")

@@ -12,6 +12,7 @@ import torch
 
 from policies.env.assignment import Assignment
 from policies.models import build_model
+from swarmctl.dnn.submit import Submitter
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg
 from vehicles_sim.bus.codec import (
@@ -23,7 +24,7 @@ from vehicles_sim.bus.codec import (
 )
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.session import declare_subscriber, open_session
-from vehicles_sim.compute.node import ComputeNode, Submitter
+from vehicles_sim.compute.node import ComputeNode
 
 RUN = "trace-test"
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")

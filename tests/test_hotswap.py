@@ -13,14 +13,13 @@ import pytest
 from click.testing import CliRunner
 
 from swarmctl.cli import app
+from swarmctl.dnn.policy_push import Pusher, checkpoint_weights, discover
 from swarmctl.dnn.setup import BusOptions, DnnRun
 from swarmctl.planner.routes import plan
 from tests.dnn_helpers import demo_mission, reached, write_checkpoint
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.policy_msg import PolicyMeta, sign
 from vehicles_sim.bus.session import open_session
-from vehicles_sim.compute.actor_weights import checkpoint_weights
-from vehicles_sim.compute.policy_push import Pusher, discover
 
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")
 KEY = b"hot-swap test key 0123456789"

@@ -134,7 +134,8 @@ def test_a_pipeline_checkpoint_decides_the_same_from_disk_and_from_the_bus(tmp_p
     it decides exactly as the checkpoint loaded from disk; unbound it refuses."""
     from policies.actors import make_actor
     from policies.checkpoint import PolicyMeta, load_policy, save_policy
-    from vehicles_sim.compute.actor_weights import checkpoint_weights, policy_from_weights
+    from swarmctl.dnn.policy_push import checkpoint_weights
+    from vehicles_sim.compute.actor_weights import policy_from_weights
 
     env = SwarmEnv(EnvConfig(system=SystemConfig(n_uavs=4), models=(("alexnet", 224),)))
     config = MADDPGConfig(actor="mlp", hidden=16, decoder="pipeline", expert="oracle")

@@ -29,6 +29,7 @@ import torch
 from policies.env.assignment import Assignment
 from policies.profile import load_profile
 from policies.torch_state import torch_settings
+from swarmctl.dnn.submit import Submitter
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.assignment import AssignmentMsg
 from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
@@ -42,7 +43,6 @@ from vehicles_sim.bus.session import (
     wait_matched,
 )
 from vehicles_sim.bus.shm import ShmTensorEncoder
-from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
 
 RUN = "bench"
@@ -290,9 +290,9 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
     """Push `rounds` versions to every follower and the leader while the leader decides."""
     import numpy as np
 
-    from vehicles_sim.compute.actor_weights import checkpoint_weights, policy_from_weights
+    from swarmctl.dnn.policy_push import Pusher, checkpoint_weights, discover
+    from vehicles_sim.compute.actor_weights import policy_from_weights
     from vehicles_sim.compute.policy_agent import PolicyAgent
-    from vehicles_sim.compute.policy_push import Pusher, discover
 
     n = len(fleet.procs) + 1
     spec = DnnSpec(RUN, n, MODEL, SIZE)

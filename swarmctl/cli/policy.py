@@ -109,9 +109,8 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
          run: str | None, connect: str | None, bus_file: Path, bus_credentials: Path | None,
          as_json: bool) -> None:
     """Sign CHECKPOINT (a policy directory) and swap it into every vehicle of the run."""
+    from swarmctl.dnn.policy_push import Pusher, checkpoint_weights, discover
     from vehicles_sim.bus.policy_msg import PolicyMeta, load_key, sign
-    from vehicles_sim.compute.actor_weights import checkpoint_weights
-    from vehicles_sim.compute.policy_push import Pusher, discover
 
     try:
         key = load_key(key_file)
@@ -148,7 +147,7 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
 def status(run: str | None, connect: str | None, bus_file: Path, bus_credentials: Path | None,
            as_json: bool) -> None:
     """List the policy version every vehicle of the run is deciding with."""
-    from vehicles_sim.compute.policy_push import discover
+    from swarmctl.dnn.policy_push import discover
 
     where = _where(bus_file, run, connect, bus_credentials)
     session = _session(where)

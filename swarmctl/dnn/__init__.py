@@ -3,5 +3,7 @@
 `tasks` turns the planned route into the task stream (`SwarmEnv` on the route), `stage`
 decides each task's split with the policy, dispatches it over zenoh and collects the result
 (re-planning when a follower is lost), and `setup` opens the run's bus session, policy slot
-and vehicles around a flight.
+and vehicles around a flight. `submit` (the leader's side of a task on the bus) and
+`policy_push` (the operator's side of a hot-swap) are the ground's bus roles; the vehicles'
+sides are `vehicles_sim.compute`.
 """

@@ -32,6 +32,7 @@ import zenoh
 
 from policies.env import Assignment, Outcome
 from policies.env.assignment import LEADER
+from swarmctl.dnn.submit import Submitter
 from swarmctl.dnn.tasks import Task, TaskStream
 from swarmctl.flight.controller import TargetReached
 from vehicles_sim.bus import keys
@@ -41,7 +42,6 @@ from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.policy_msg import PolicySlot
 from vehicles_sim.bus.session import declare_publisher, declare_subscriber, wait_matched
-from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
 
 Notify = Callable[[str], None]

@@ -1,4 +1,5 @@
-"""A trained actor as the weights of a policy message, and back into a `Policy`.
+"""Policy message weights back into a `Policy` (the vehicle's side; the operator's side,
+a checkpoint turned into such weights, is `swarmctl.dnn.policy_push.checkpoint_weights`).
 
 The bus's policy message carries one safetensors file (signed with the metadata). The
 actor's own description (`policy.json`: actor kind, widths, agent order) travels inside that
@@ -10,27 +11,20 @@ from __future__ import annotations
 
 import json
 import struct
-from pathlib import Path
 from typing import Any
 
-from safetensors.torch import load, load_file, save
+from safetensors.torch import load
 
 from policies.checkpoint import (
-    POLICY_WEIGHTS,
     PolicyMeta,
     build_actor,
-    read_policy_meta,
-    resolve_policy_dir,
 )
 from policies.maddpg import ActorPolicy
 from policies.policy import Policy
 from policies.set_actor import KIND as SET_KIND
 from policies.set_actor import (
-    SET_SHAPES,
-    is_set_policy,
     set_architecture,
     set_policy_from,
-    set_policy_meta,
 )
 
 POLICY_JSON = "policy.json"
@@ -38,24 +32,6 @@ POLICY_JSON = "policy.json"
 
 
 Shape = tuple[int, ...]
-
-
-def checkpoint_weights(directory: str | Path) -> tuple[bytes, str, Shape, Shape]:
-    """A policy checkpoint directory (or a shipped name) as message weights: fixed-size or
-    any-swarm (`policies.set_actor`).
-
-    Returns the safetensors bytes, the architecture name and the observation / action shapes
-    a vehicle checks before it swaps.
-    """
-    root = resolve_policy_dir(directory)
-    tensors = load_file(str(root / POLICY_WEIGHTS))
-    if is_set_policy(root):
-        meta_json = set_policy_meta(root)
-        data = save(tensors, metadata={POLICY_JSON: json.dumps(meta_json)})
-        return (data, set_architecture(meta_json["config"]["actor"]), *SET_SHAPES)
-    meta = read_policy_meta(directory)
-    data = save(tensors, metadata={POLICY_JSON: meta.to_json()})
-    return data, meta.config.actor, (meta.obs_dim,), (meta.n_actions,)
 
 
 def _metadata(data: bytes) -> dict[str, str]:

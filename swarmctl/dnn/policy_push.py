@@ -7,16 +7,40 @@ Used by `swarmctl policy` and by the hot-swap rows of `swarmctl bench bus`. A pu
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+from pathlib import Path
 
 import zenoh
+from safetensors.torch import load_file, save
 
+from policies.checkpoint import POLICY_WEIGHTS, read_policy_meta, resolve_policy_dir
+from policies.set_actor import SET_SHAPES, is_set_policy, set_architecture, set_policy_meta
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.policy_msg import PolicyAck, decode_ack, message_digest
 from vehicles_sim.bus.session import declare_publisher, declare_subscriber
+from vehicles_sim.compute.actor_weights import POLICY_JSON, Shape
 from vehicles_sim.compute.policy_agent import status_pattern
+
+
+def checkpoint_weights(directory: str | Path) -> tuple[bytes, str, Shape, Shape]:
+    """A policy checkpoint directory (or a shipped name) as message weights: fixed-size or
+    any-swarm (`policies.set_actor`).
+
+    Returns the safetensors bytes, the architecture name and the observation / action shapes
+    a vehicle checks before it swaps.
+    """
+    root = resolve_policy_dir(directory)
+    tensors = load_file(str(root / POLICY_WEIGHTS))
+    if is_set_policy(root):
+        meta_json = set_policy_meta(root)
+        data = save(tensors, metadata={POLICY_JSON: json.dumps(meta_json)})
+        return (data, set_architecture(meta_json["config"]["actor"]), *SET_SHAPES)
+    meta = read_policy_meta(directory)
+    data = save(tensors, metadata={POLICY_JSON: meta.to_json()})
+    return data, meta.config.actor, (meta.obs_dim,), (meta.n_actions,)
 
 
 def query_status(session: zenoh.Session, run: str, timeout_s: float = 2.0) -> dict[int, PolicyAck]:
