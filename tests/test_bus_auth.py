@@ -24,7 +24,7 @@ from vehicles_sim.bus.auth import CREDENTIALS_FILE, BusCredentials
 from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors, encode_tensors
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.session import declare_subscriber, open_session
-from vehicles_sim.compute import node as compute_node
+from vehicles_sim.compute import compute_node
 
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")
 

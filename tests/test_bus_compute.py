@@ -21,7 +21,7 @@ from vehicles_sim.bus.codec import TensorFrame, decode_tensors, encode_tensors
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.session import declare_subscriber, open_session
-from vehicles_sim.compute.node import ComputeNode
+from vehicles_sim.compute.compute_node import ComputeNode
 
 RUN = "compute-test"
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")
@@ -109,7 +109,7 @@ def test_yolov5s_split_over_two_follower_processes_matches_one_process(
     listen = free_tcp_endpoint()
     leader = open_session(peer_config(listen))
     procs = [subprocess.Popen(
-        [sys.executable, "-m", "vehicles_sim.compute.node", "--run", RUN, "--vehicle", str(v),
+        [sys.executable, "-m", "vehicles_sim.compute", "--run", RUN, "--vehicle", str(v),
          "--listen", free_tcp_endpoint(), "--connect", listen, "--model", "yolov5s:64:0"],
         stdout=subprocess.PIPE, text=True) for v in (1, 2)]
     try:

@@ -24,7 +24,7 @@ from vehicles_sim.bus.codec import (
 )
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.session import declare_subscriber, open_session
-from vehicles_sim.compute.node import ComputeNode
+from vehicles_sim.compute.compute_node import ComputeNode
 
 RUN = "trace-test"
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")

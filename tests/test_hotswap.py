@@ -88,7 +88,7 @@ def test_a_vehicle_process_loads_the_policy_builder_before_any_push() -> None:
     """The first push into a fresh vehicle must not import the policy stack: that import
     made the first swap 176-207 ms against 52-75 ms (`swarmctl bench bus --only hotswap`,
     alternating, 9 vehicles)."""
-    probe = ("import sys, vehicles_sim.compute.vehicle; "
+    probe = ("import sys, vehicles_sim.compute.vehicle_compute; "
              "print(' '.join(m for m in ('policies.checkpoint', 'policies.maddpg') "
              "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,

@@ -1,7 +1,7 @@
 """One whole vehicle of `swarmctl run --processes`, in a process forked by the fork server.
 
 Its MAVLink autopilot endpoint plus, on the zenoh bus, its compute node, policy agent and
-liveliness token (`vehicles_sim.compute.vehicle`). What every vehicle of the fleet shares
+liveliness token (`vehicles_sim.compute.vehicle_compute`). What every vehicle of the fleet shares
 (arguments, keys, the DNN model with its weights) is built once by `preload` in the fork
 server (`vehicles_sim.fork_server`) and inherited copy-on-write; `serve` is what one forked
 vehicle runs. Every port a vehicle binds is the OS's pick (its MAVLink UDP socket, its zenoh
@@ -71,7 +71,7 @@ def preload(argv: list[str] | None = None) -> Preloaded:
     from vehicles_sim import runner
     from vehicles_sim.bus.auth import BusCredentials
     from vehicles_sim.bus.policy_msg import load_key
-    from vehicles_sim.compute.vehicle import DnnSpec
+    from vehicles_sim.compute.vehicle_compute import DnnSpec
     from vehicles_sim.signing import load_signing_key
 
     args = fleet_parser().parse_args(argv)
@@ -99,7 +99,7 @@ def serve(pre: Preloaded, index: int, report: Callable[[str], None], control: IO
     from vehicles_sim.bus.config import any_port_endpoint, client_config, peer_config
     from vehicles_sim.bus.nodes import format_address
     from vehicles_sim.bus.session import open_session
-    from vehicles_sim.compute.vehicle import VehicleCompute
+    from vehicles_sim.compute.vehicle_compute import VehicleCompute
 
     a = pre.args
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, force=True,

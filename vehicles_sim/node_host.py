@@ -27,7 +27,7 @@ from vehicles_sim.bus import keys, nodes
 from vehicles_sim.bus.auth import BusCredentials
 from vehicles_sim.bus.config import client_config
 from vehicles_sim.bus.session import LoggedCallback, open_session
-from vehicles_sim.compute.vehicle import BUILTIN_VERSION, DnnSpec, VehicleCompute
+from vehicles_sim.compute.vehicle_compute import BUILTIN_VERSION, DnnSpec, VehicleCompute
 from vehicles_sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig
 
 log = logging.getLogger(__name__)

@@ -1,6 +1,6 @@
 """The split-execution and hot-swap rows of `swarmctl bench bus`, over real OS processes.
 
-`Fleet` starts follower processes (`python -m vehicles_sim.compute.node` with a policy
+`Fleet` starts follower processes (`python -m vehicles_sim.compute` with a policy
 agent); the leader's side runs in the calling process. Split: one YOLOv5s task cut at equal
 shares of its FLOPs (the shipped profile) over k followers, publish to result, against the
 same model run whole in this process; the rounds interleave, so load from other processes
@@ -43,7 +43,7 @@ from vehicles_sim.bus.session import (
     wait_matched,
 )
 from vehicles_sim.bus.shm import ShmTensorEncoder
-from vehicles_sim.compute.vehicle import DnnSpec
+from vehicles_sim.compute.vehicle_compute import DnnSpec
 
 RUN = "bench"
 MODEL, SIZE = "yolov5s", 640
@@ -75,7 +75,7 @@ class Fleet:
         self.hub = free_tcp_endpoint()
         self.session = open_session(peer_config(self.hub))
         self.procs = [subprocess.Popen(
-            [sys.executable, "-m", "vehicles_sim.compute.node", "--run", RUN,
+            [sys.executable, "-m", "vehicles_sim.compute", "--run", RUN,
              "--vehicle", str(v), "--listen", free_tcp_endpoint(), "--connect", self.hub,
              "--model", f"{MODEL}:{SIZE}:0", "--policy-key", str(key_file),
              "--vehicles", str(n + 1), "--threads", str(threads)],

@@ -200,7 +200,7 @@ class DnnRun:
         from vehicles_sim.compute.actor_weights import policy_from_weights
         from vehicles_sim.compute.fleet import InProcessFleet
         from vehicles_sim.compute.policy_agent import PolicyAgent
-        from vehicles_sim.compute.vehicle import BUILTIN_VERSION, DnnSpec
+        from vehicles_sim.compute.vehicle_compute import BUILTIN_VERSION, DnnSpec
 
         m, o = self.mission, self.opts
         try:

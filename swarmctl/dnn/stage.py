@@ -42,7 +42,7 @@ from vehicles_sim.bus.keys import Kind
 from vehicles_sim.bus.liveliness import VehicleWatcher
 from vehicles_sim.bus.policy_msg import PolicySlot
 from vehicles_sim.bus.session import declare_publisher, declare_subscriber, wait_matched
-from vehicles_sim.compute.vehicle import DnnSpec
+from vehicles_sim.compute.vehicle_compute import DnnSpec
 
 Notify = Callable[[str], None]
 log = logging.getLogger(__name__)

@@ -1,7 +1,8 @@
 """The leader's side of a task on the bus: its assignment, then its input tensor.
 
 The vehicles' side (the compute node that runs each stage and sends the cut on) is
-`vehicles_sim.compute.node`; the DNN stage (`stage.DnnStage`) submits through this.
+`vehicles_sim.compute.compute_node`; the DNN stage (`stage.DnnStage`) submits through
+this.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from __future__ import annotations
 from vehicles_sim.bus.auth import BusCredentials
 from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
 from vehicles_sim.bus.session import open_session
-from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
+from vehicles_sim.compute.vehicle_compute import DnnSpec, VehicleCompute
 
 
 class InProcessFleet:

@@ -16,7 +16,7 @@ from policies.models import SplitModel, build_model
 from vehicles_sim.bus.liveliness import declare_alive
 from vehicles_sim.bus.policy_msg import PolicySlot
 from vehicles_sim.compute.actor_weights import policy_from_weights
-from vehicles_sim.compute.node import ComputeNode
+from vehicles_sim.compute.compute_node import ComputeNode
 from vehicles_sim.compute.policy_agent import PolicyAgent
 
 BUILTIN_VERSION = 0

@@ -12,7 +12,6 @@ result carries every stage's compute wall time to the leader.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import queue
 import threading
@@ -20,9 +19,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
-import torch
 import zenoh
 
 from policies.env.assignment import LEADER
@@ -183,59 +180,3 @@ class ComputeNode:
         self._worker.join(STOP_WAIT_S)
         if self._worker.is_alive():
             log.warning("vehicle %d: a stage still runs after %g s", self.vehicle, STOP_WAIT_S)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """`python -m vehicles_sim.compute.node`: one vehicle's compute node until killed."""
-    from policies.models import build_model
-    from policies.process_setup import for_decisions
-    from vehicles_sim.bus.config import peer_config
-    from vehicles_sim.bus.liveliness import declare_alive
-    from vehicles_sim.bus.session import open_session
-
-    for_decisions()  # its policy agent decides here
-    parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("--run", required=True)
-    parser.add_argument("--vehicle", type=int, required=True)
-    parser.add_argument("--listen", required=True)
-    parser.add_argument("--connect", action="append", default=[])
-    parser.add_argument("--model", action="append", default=[],
-                        help="NAME:INPUT_SIZE:SEED, e.g. yolov5s:640:0")
-    parser.add_argument("--policy-key", type=Path, default=None,
-                        help="also run a policy agent (the first --model sets its shapes)")
-    parser.add_argument("--vehicles", type=int, default=0, help="N, with --policy-key")
-    parser.add_argument("--threads", type=int, default=0,
-                        help="torch intra-op threads (0: torch's default)")
-    args = parser.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    models = {}
-    for spec in args.model:
-        name, size, seed = spec.split(":")
-        models[name] = build_model(name, int(size), int(seed))
-    session = open_session(peer_config(args.listen, args.connect))
-    if args.policy_key is not None:
-        from vehicles_sim.bus.policy_msg import load_key
-        from vehicles_sim.compute.vehicle import DnnSpec, VehicleCompute
-
-        name, size, seed = args.model[0].split(":")
-        spec = DnnSpec(args.run, args.vehicles, name, int(size), int(seed))
-        vehicle = VehicleCompute(session, spec, args.vehicle, models, load_key(args.policy_key))
-        close = vehicle.close
-    else:
-        node = ComputeNode(session, args.run, args.vehicle, models)
-        token = declare_alive(session, args.run, args.vehicle)
-
-        def close() -> None:
-            token.undeclare()
-            node.close()
-    print("ready", flush=True)
-    try:
-        threading.Event().wait()
-    finally:
-        close()
-        session.close()
-
-
-if __name__ == "__main__":
-    main()
