@@ -53,7 +53,7 @@ CONNECT_S, SILENCE_S = 0.5, 1.0
 
 
 def preflight() -> Expected:
-    """What `flight_run` expects: each vehicle at its parking spot, the planned energy."""
+    """What `flight.run` expects: each vehicle at its parking spot, the planned energy."""
     homes = {s: (PARKING_SPACING_M * (s - 1), 0.0)
              for s in range(1, MISSION.swarm.vehicles + 1)}
     return Expected(homes, flight_energy(ROUTE, MISSION).energy_wh)

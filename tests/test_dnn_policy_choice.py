@@ -75,7 +75,7 @@ def test_a_checkpoint_for_another_swarm_is_refused_naming_both() -> None:
 def test_two_runs_of_one_mission_get_bus_names_of_their_own() -> None:
     """Issue 17, case 6: the run name was the mission name alone, so two runs of one
     mission on one router answered each other's tasks."""
-    from swarmctl.dnn.setup import run_name
+    from swarmctl.dnn.session import run_name
     from tests.dnn_helpers import demo_mission
 
     names = {run_name(demo_mission()) for _ in range(20)}

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.flight.nodes import announced
+from swarmctl.dnn.nodes import announced
 from tests.dnn_helpers import DEMO
 from vehicles_sim.bus import keys
 from vehicles_sim.bus.config import client_config, free_tcp_endpoint, router_config

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from swarmctl.flight.nodes import NodesRequest, missing, problems
+from swarmctl.dnn.nodes import NodesRequest, missing, problems
 from vehicles_sim.bus.nodes import (
     NODES,
     Announcement,

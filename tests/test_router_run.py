@@ -43,7 +43,7 @@ def test_a_processes_run_through_the_router_completes_every_dnn_task(tmp_path: P
         assert "listening on " + endpoint in router.stdout.readline()
         # A client of the router sees every vehicle's token: they registered there, since
         # clients have no other way to meet.
-        # The run's bus name gets a random suffix (`dnn.setup.run_name`), so watch every run.
+        # The run's bus name gets a random suffix (`dnn.session.run_name`), so watch every run.
         # Without the router's credentials a client is not let in at all.
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
             open_session(client_config(endpoint))

@@ -262,7 +262,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
                                   f"{escape(stage.not_learned)}", highlight=False)
             joined = stage.nodes if stage is not None else None
             if request is not None and joined is None:
-                from swarmctl.flight.nodes import nodes_without_dnn
+                from swarmctl.dnn.nodes import nodes_without_dnn
 
                 assert router is not None
                 joined = stack.enter_context(nodes_without_dnn(mission, router,
@@ -323,10 +323,10 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
 
 def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]:
     """`--nodes`: the controller listens as `--attach` does, on free ports unless pinned,
-    and the join tells every vehicle where (`swarmctl.flight.nodes`)."""
+    and the join tells every vehicle where (`swarmctl.dnn.nodes`)."""
     from dataclasses import replace
 
-    from swarmctl.flight.nodes import NodesRequest
+    from swarmctl.dnn.nodes import NodesRequest
     from swarmctl.flight.run import listening_ports
 
     if opts.host in ("0.0.0.0", "::", ""):

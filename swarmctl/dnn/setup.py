@@ -5,7 +5,7 @@ computer): its peer session is the hub every vehicle links to (or it is a client
 router), it holds the leader's `PolicySlot` and answers pushes for vehicle 0. In-process
 runs add the vehicles' compute nodes here (`InProcessFleet`); with `--processes` they are
 the vehicle processes, with `--nodes` the `swarmctl node` vehicles found on the router
-(`swarmctl.flight.nodes`). `bus.json` in the output directory tells `swarmctl policy` where the
+(`swarmctl.dnn.nodes`). `bus.json` in the output directory tells `swarmctl policy` where the
 run is.
 """
 
@@ -13,17 +13,16 @@ from __future__ import annotations
 
 import functools
 import json
-import re
-import secrets
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from swarmctl.dnn.nodes import NodesRequest
+from swarmctl.dnn.session import open_bus, run_name
 from swarmctl.dnn.stage import DnnStage, Notify
 from swarmctl.dnn.tasks import TaskStream
 from swarmctl.errors import UserError
-from swarmctl.flight.nodes import NodesRequest
 from swarmctl.mission.files import Mission
 from swarmctl.mission.route import Route
 
@@ -42,14 +41,6 @@ LARGE_SWARM_POLICY = "mlp-set-rl"
 `ANY_SWARM_POLICY`'s exact sizes, where the imitated policy has no exact teacher and this one
 is the fastest learned one to decide (docs/learning.md)."""
 BUS_FILE = "bus.json"
-
-
-def run_name(mission: Mission) -> str:
-    """This run's bus name: the mission's name as one key chunk (`[A-Za-z0-9_.-]+`) and 8
-    random hex digits, so that two runs of one mission on one router never share keys
-    (each would answer the other's tasks)."""
-    base = re.sub(r"[^A-Za-z0-9_.-]+", "-", mission.name).strip("-") or "run"
-    return f"{base}-{secrets.token_hex(4)}"
 
 
 def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:
@@ -140,18 +131,6 @@ def shipped_swarms() -> str:
     return "shipped: " + ", ".join(f"N={n} {m}@{s}" for n, m, s in swarms)
 
 
-def open_bus(config: dict[str, Any], endpoint: str) -> Any:
-    """The run's zenoh session; a UserError when the router cannot be reached or refuses."""
-    import zenoh
-
-    from vehicles_sim.bus.session import open_session
-
-    try:
-        return open_session(config)
-    except zenoh.ZError as exc:
-        raise UserError(f"cannot join the zenoh bus at {endpoint}: {exc}") from None
-
-
 @dataclass(frozen=True)
 class BusOptions:
     connect: str | None = None
@@ -192,7 +171,7 @@ class DnnRun:
         return self
 
     def _open(self) -> None:
-        from swarmctl.flight.nodes import JoinedNodes, refuse_if_announced
+        from swarmctl.dnn.nodes import JoinedNodes, refuse_if_announced
         from vehicles_sim.bus.auth import BusCredentials
         from vehicles_sim.bus.config import client_config, free_tcp_endpoint, peer_config
         from vehicles_sim.bus.nodes import DnnJoin

@@ -1,7 +1,7 @@
 """Flies a planned swarm mission end to end: connect, upload, start together, follow, land.
 
 The controller owns the order of things and the fate of each vehicle; the wire lives in
-`link`, what the ground knows in `flight_state`, the report in `report`. Each vehicle ends in
+`link`, what the ground knows in `state`, the report in `report`. Each vehicle ends in
 one `Outcome` with a reason, so one vehicle that never answers, refuses its mission, hits a
 failsafe or goes silent is reported by sysid while the others fly on.
 

@@ -46,7 +46,7 @@ class Expected:
     homes: Mapping[int, tuple[float, float]]
     """sysid -> its parking spot, east/north metres of the mission's home."""
     energy_wh: float
-    """The planned flight's energy (`flight_energy`), the same for every vehicle."""
+    """The planned flight's energy (`mission.flight_energy`), the same for every vehicle."""
 
 
 def problems(expected: Expected, states: Mapping[int, VehicleState], answered: set[int],

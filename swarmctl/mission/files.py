@@ -28,7 +28,7 @@ from vehicles_sim.mission import DEFAULT_CAPACITY
 
 UPLOAD_EXTRA_ITEMS = 4
 """Items each vehicle's upload holds beside one waypoint per target: the home slot, the
-takeoff, the DO_CHANGE_SPEED and the RTL (`vehicle_missions.upload_plan`)."""
+takeoff, the DO_CHANGE_SPEED and the RTL (`upload.upload_plan`)."""
 MAX_TARGETS = DEFAULT_CAPACITY - UPLOAD_EXTRA_ITEMS
 """Every vehicle flies every target, and stores at most `DEFAULT_CAPACITY` mission items (the
 simulated vehicles' limit; ArduCopter on a Pixhawk holds about 700, PX4 500 in RAM or 2 000

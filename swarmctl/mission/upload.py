@@ -1,6 +1,6 @@
 """The missions as they go up the wire: the builder's items in ArduPilot's layout (pure).
 
-`mission_builder` says what each vehicle flies; this module adds what an ArduPilot-flavour
+`builder` says what each vehicle flies; this module adds what an ArduPilot-flavour
 autopilot (ours, and the real one) needs around it, and remembers which uploaded item is
 which target, so MISSION_ITEM_REACHED can be read back as "target q reached":
 

@@ -202,7 +202,7 @@ def nodes_without_dnn(mission: Any, connect: str, credentials: Path | None,
                       request: NodesRequest) -> Iterator[JoinedNodes]:
     """`--nodes` for a run with no DNN tasks: a session of its own, only to find and join
     the vehicles (they learn where to send MAVLink from the join)."""
-    from swarmctl.dnn.setup import open_bus, run_name
+    from swarmctl.dnn.session import open_bus, run_name
     from vehicles_sim.bus.auth import BusCredentials
     from vehicles_sim.bus.config import client_config
 
