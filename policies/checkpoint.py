@@ -21,8 +21,9 @@ from safetensors.numpy import save_file as save_numpy
 from safetensors.torch import load_file, save_file
 
 from policies.actors import make_actor
-from policies.maddpg import MADDPG, ActorPolicy, MADDPGConfig, actor_input_dim
+from policies.maddpg import MADDPG, MADDPGConfig, actor_input_dim
 from policies.replay import ReplayBuffer
+from policies.runtime import ActorPolicy
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 """Shipped policies, one sub-directory per method (`gdm-maddpg`, `maddpg`, `maddpg-pp`)."""

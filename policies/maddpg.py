@@ -12,15 +12,15 @@ network learns every agent's role from N times the data. Target copies follow by
 Two decoders turn the actor's scores into a joint action (`MADDPGConfig.decoder`):
 `independent`, every agent's arg-max over its own cuts (Algorithm 2 as written), and
 `pipeline` (`policies.pipeline`), the agents deciding in the order the data reaches them.
+What a trained actor needs to decide (`ActorPolicy`, `decide`) is `policies.runtime`.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch
@@ -29,10 +29,9 @@ from torch.nn import functional as F
 
 from policies.actors import ActorKind, make_actor
 from policies.env.decision import DecisionState
-from policies.pipeline import context_dim, decode
+from policies.pipeline import context_dim
 from policies.replay import Batch, StepBatch
-
-Decoder = Literal["independent", "pipeline"]
+from policies.runtime import Decoder, decide, pipeline_inputs, with_agent_ids
 
 
 @dataclass
@@ -130,13 +129,6 @@ class CentralCritic(nn.Module):
         own = F.one_hot(agent, obs.shape[1]).to(obs.dtype)
         others = actions * (1.0 - own)[:, :, None]
         return self.net(torch.cat([obs.flatten(1), others.flatten(1), own], dim=1))
-
-
-def with_agent_ids(obs: Tensor) -> Tensor:
-    """Append a one-hot of each agent's index: (..., N, D) -> (..., N, D + N)."""
-    n = obs.shape[-2]
-    ids = torch.eye(n, dtype=obs.dtype).expand(*obs.shape[:-2], n, n)
-    return torch.cat([obs, ids], dim=-1)
 
 
 class MADDPG:
@@ -325,53 +317,3 @@ def actor_input_dim(config: MADDPGConfig, n_agents: int, obs_dim: int, n_actions
     """The actor's input: observation, agent one-hot and, pipeline decoder, the step context."""
     extra = context_dim(n_agents, n_actions) if config.decoder == "pipeline" else 0
     return obs_dim + n_agents + extra
-
-
-def pipeline_inputs(agents: Tensor, features: Tensor) -> Tensor:
-    """Actor rows from (..., N, obs_dim + N) observations with their `with_agent_ids` and
-    (..., N, context) step features. The first part is taken ready-made: a decision's steps
-    share it."""
-    return torch.cat([agents, features.to(agents.dtype)], dim=-1)
-
-
-@torch.no_grad()
-def decide(actor: nn.Module, decoder: Decoder, obs: np.ndarray,
-           state: DecisionState | None) -> np.ndarray:
-    """The joint action (N,) the actor picks without exploration."""
-    obs_t = torch.as_tensor(obs)
-    if decoder == "independent":
-        return actor(with_agent_ids(obs_t)).argmax(dim=-1).numpy()
-    if state is None:
-        raise ValueError("the pipeline decoder needs the decision state (the stage terms)")
-
-    agents = with_agent_ids(obs_t)
-
-    def score(features: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        return actor(pipeline_inputs(agents, torch.from_numpy(features))).numpy()
-
-    return np.array(decode(state, score).to_actions(len(obs)))
-
-
-class ActorPolicy:
-    """A trained actor as a `Policy`: `act(observations) -> actions`, greedy (no exploration).
-
-    The pipeline decoder reads the decision state from `env.decision` at each call, as the
-    exact-state baselines do; a policy built without `env` (a follower that only holds the
-    swarm's policy) cannot decide with it."""
-
-    def __init__(self, actor: nn.Module, agents: Sequence[str], decoder: Decoder = "independent",
-                 env: Any = None):
-        self.actor = actor.eval()
-        self.agents = list(agents)
-        self.decoder = decoder
-        self.env = env
-
-    def bound(self, env: Any) -> ActorPolicy:
-        """The same actor deciding in `env`'s decisions."""
-        return ActorPolicy(self.actor, self.agents, self.decoder, env)
-
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, int]:
-        obs = np.stack([np.asarray(observations[a], np.float32) for a in self.agents])
-        state = self.env.decision if self.env is not None else None
-        actions = decide(self.actor, self.decoder, obs, state)
-        return {a: int(c) for a, c in zip(self.agents, actions.tolist(), strict=True)}

@@ -11,8 +11,9 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from policies.maddpg import MADDPG, CentralCritic, MADDPGConfig, epsilon, with_agent_ids
+from policies.maddpg import MADDPG, CentralCritic, MADDPGConfig, epsilon
 from policies.replay import Batch, ReplayBuffer
+from policies.runtime import with_agent_ids
 
 sys.path.insert(0, str(Path(__file__).parent))
 from toy_marl_env import MatchingGame  # noqa: E402

@@ -14,7 +14,7 @@ import torch
 from policies.env import EnvConfig, SwarmEnv
 from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import DecisionState, StageTable, execute, stage_path, stage_terms
-from policies.maddpg import ActorPolicy, MADDPGConfig, actor_input_dim, decide
+from policies.maddpg import MADDPGConfig, actor_input_dim
 from policies.oracle import solve
 from policies.pipeline import (
     VALUE_SCALE,
@@ -26,6 +26,7 @@ from policies.pipeline import (
     step_features,
     terminal_constants,
 )
+from policies.runtime import ActorPolicy, decide
 from policies.system_model import SystemConfig
 
 
@@ -260,7 +261,7 @@ def test_the_shipped_policy_decides_as_its_chain_run_from_an_explicit_zero() -> 
     from x_T = 0 does: its rounding is ~1e-5, the closest top-two scores ~1e-3 apart."""
     from policies.checkpoint import load_policy
     from policies.evaluate import state_seed
-    from policies.maddpg import pipeline_inputs, with_agent_ids
+    from policies.runtime import pipeline_inputs, with_agent_ids
     from policies.train import EnvSpec
 
     env = EnvSpec().make()

@@ -19,8 +19,8 @@ from policies.checkpoint import (
     PolicyMeta,
     build_actor,
 )
-from policies.maddpg import ActorPolicy
 from policies.policy import Policy
+from policies.runtime import ActorPolicy
 from policies.set_actor import KIND as SET_KIND
 from policies.set_actor import (
     set_architecture,
