@@ -6,6 +6,7 @@ circle, and nothing unpickles (weights cross the bus)."""
 from __future__ import annotations
 
 import ast
+import subprocess
 import sys
 from pathlib import Path
 
@@ -17,7 +18,7 @@ FORBIDDEN = {
     "vehicles_sim": {"swarmctl"},
 }
 UNSAFE_CALLS = {("pickle", "loads"), ("pickle", "load"), ("torch", "load")}
-SWARMCTL_LOOSE = {"__init__", "__main__", "errors", "atomic"}
+SWARMCTL_LOOSE = {"__init__", "__main__", "errors", "atomic", "console"}
 """The only modules directly under swarmctl/: everything else lives in a room."""
 ROOMS_FORBIDDEN = {
     "mission": {"flight", "dnn", "bench", "cli", "view"},
@@ -147,6 +148,17 @@ def test_benches_live_in_the_bench_package() -> None:
     adds_bench = sorted(p.name for p in (ROOT / "swarmctl" / "cli").glob("*.py")
                         if "bench.add_command" in p.read_text())
     assert adds_bench == []
+
+
+def test_each_bench_command_imports_first(tmp_path: Path) -> None:
+    """A bench module imported before `swarmctl.cli` (as a test does) must not meet the
+    command line half-built: `cli/__init__` registers every bench command on import."""
+    from swarmctl.cli.benches import COMMANDS
+
+    for name in COMMANDS:
+        done = subprocess.run([sys.executable, "-c", f"import swarmctl.bench.{name}"],
+                              capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        assert done.returncode == 0, (name, done.stderr[-2000:])
 
 
 def test_no_package_code_unpickles() -> None:

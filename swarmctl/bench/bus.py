@@ -14,7 +14,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 CODEC_SIZES = (64 << 10, 1 << 20, 8 << 20)

@@ -18,7 +18,7 @@ from typing import Any
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 

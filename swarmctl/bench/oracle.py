@@ -16,7 +16,7 @@ from typing import Any
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 MODELS = (("alexnet", 224), ("vgg16", 224), ("yolov5s", 640), ("yolov5s", 320))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import echo_json, make_console
+from swarmctl.console import echo_json, make_console
 from swarmctl.errors import UserError
 
 PAPER_SIZES = (10, 20, 30, 40, 50)

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 
 VARIANTS = (("mlp", 0), ("diffusion", 1), ("diffusion", 2), ("diffusion", 5), ("diffusion", 10))
 

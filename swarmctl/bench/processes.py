@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 

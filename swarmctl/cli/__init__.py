@@ -15,7 +15,7 @@ import sys
 import click
 from rich.markup import escape
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 err_console = make_console(stderr=True)

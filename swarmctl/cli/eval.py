@@ -11,7 +11,7 @@ import numpy as np
 from rich.markup import escape
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 ANY_SWARM = ("gdm-set", "mlp-set", "gdm-set-rl", "mlp-set-rl")

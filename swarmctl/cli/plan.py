@@ -9,7 +9,7 @@ import click
 from rich.markup import escape
 from rich.table import Table
 
-from swarmctl.cli.console import echo_json, make_console
+from swarmctl.console import echo_json, make_console
 from swarmctl.errors import UserError
 from swarmctl.mission.route import Route
 

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 if TYPE_CHECKING:

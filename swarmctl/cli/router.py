@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from swarmctl.cli.console import make_console
+from swarmctl.console import make_console
 from swarmctl.errors import UserError
 
 

@@ -15,7 +15,7 @@ import click
 from rich.console import Console
 from rich.markup import escape
 
-from swarmctl.cli.console import echo_json, make_console
+from swarmctl.console import echo_json, make_console
 from swarmctl.errors import UserError
 
 

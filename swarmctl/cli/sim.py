@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import click
 from rich.table import Table
 
-from swarmctl.cli.console import echo_json_line, make_console
+from swarmctl.console import echo_json_line, make_console
 from swarmctl.errors import UserError
 
 if TYPE_CHECKING:

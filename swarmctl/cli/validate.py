@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import click
 from rich.markup import escape
 
-from swarmctl.cli.console import echo_json, make_console
+from swarmctl.console import echo_json, make_console
 from swarmctl.errors import MissionFileError
 
 if TYPE_CHECKING:
