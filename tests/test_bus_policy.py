@@ -15,7 +15,7 @@ from safetensors.torch import load, save
 
 from vehicles_sim.bus.policy_msg import (
     PolicyAck,
-    PolicyMeta,
+    PolicyHeader,
     PolicyRejected,
     PolicySlot,
     decode_ack,
@@ -27,7 +27,7 @@ from vehicles_sim.bus.policy_msg import (
 )
 
 KEY = b"k" * 32
-META = PolicyMeta(version=4, architecture="gdm-actor", obs_shape=(17,), act_shape=(25,))
+META = PolicyHeader(version=4, architecture="gdm-actor", obs_shape=(17,), act_shape=(25,))
 WEIGHTS = save({"eps.0.weight": torch.arange(6.0).reshape(2, 3), "eps.0.bias": torch.ones(2)})
 
 
@@ -108,10 +108,10 @@ def test_signed_garbage_weights_are_rejected_before_a_swap() -> None:
 
 @pytest.mark.parametrize(
     "meta",
-    [PolicyMeta(-1, "a", (1,), (1,)), PolicyMeta(1, "", (1,), (1,)),
-     PolicyMeta(1, "a", (0,), (1,))],
+    [PolicyHeader(-1, "a", (1,), (1,)), PolicyHeader(1, "", (1,), (1,)),
+     PolicyHeader(1, "a", (0,), (1,))],
 )
-def test_signed_but_invalid_metadata_is_malformed(meta: PolicyMeta) -> None:
+def test_signed_but_invalid_metadata_is_malformed(meta: PolicyHeader) -> None:
     assert _reason(sign(meta, WEIGHTS, KEY), obs=meta.obs_shape, act=meta.act_shape) == "malformed"
 
 

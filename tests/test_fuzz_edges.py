@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from tests.test_vehicle_mavlink import config
 from vehicles_sim.bus.assignment import AssignmentError, AssignmentMsg, decode_assignment
 from vehicles_sim.bus.codec import CodecError, TensorFrame, decode_tensors, encode_tensors
-from vehicles_sim.bus.policy_msg import PolicyMeta, PolicyRejected, sign, verify
+from vehicles_sim.bus.policy_msg import PolicyHeader, PolicyRejected, sign, verify
 from vehicles_sim.groundstation import GroundStation
 from vehicles_sim.swarm import Swarm
 
@@ -170,7 +170,7 @@ def test_the_assignment_decoder_refuses_with_its_own_error_only(data: bytes) -> 
 
 
 KEY = bytes(range(32))
-META = PolicyMeta(version=3, architecture="gdm-actor", obs_shape=(4,), act_shape=(2,))
+META = PolicyHeader(version=3, architecture="gdm-actor", obs_shape=(4,), act_shape=(2,))
 
 
 def _policy() -> bytes:

@@ -18,7 +18,7 @@ from swarmctl.dnn.setup import BusOptions, DnnRun
 from swarmctl.planner.routes import plan
 from tests.dnn_helpers import demo_mission, reached, write_checkpoint
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
-from vehicles_sim.bus.policy_msg import PolicyMeta, sign
+from vehicles_sim.bus.policy_msg import PolicyHeader, sign
 from vehicles_sim.bus.session import open_session
 
 pytestmark = pytest.mark.filterwarnings("ignore:The given buffer is not writable")
@@ -50,7 +50,7 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         asyncio.run(fly("T2"))
 
         weights, arch, _, _ = checkpoint_weights(ckpt)
-        good = sign(PolicyMeta(2, arch, obs, act), weights, KEY)
+        good = sign(PolicyHeader(2, arch, obs, act), weights, KEY)
         tampered = good[:-100] + bytes([good[-100] ^ 1]) + good[-99:]
         session = open_session(peer_config(free_tcp_endpoint(), [dnn.hub], auth=dnn.credentials))
         # As `swarmctl policy push` does: wait until every vehicle answers the new peer, then
@@ -65,7 +65,7 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         other = "diffusion" if arch == "mlp" else "mlp"
         for declared, reason in (("not-an-actor", "architecture-mismatch"),
                                  (other, "bad-policy")):
-            refused, _ = pusher.push(sign(PolicyMeta(3, declared, obs, act), weights, KEY),
+            refused, _ = pusher.push(sign(PolicyHeader(3, declared, obs, act), weights, KEY),
                                      set(range(4)), timeout_s=5, resend_s=0.5)
             assert {v: (a.running, a.reason) for v, a in refused.items()} == {
                 v: (1, reason) for v in range(4)}

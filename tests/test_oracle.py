@@ -7,7 +7,7 @@ import pytest
 
 from policies.env.assignment import Assignment
 from policies.env.decision import StageTable, execute
-from policies.env.scenario import EnvConfig, Swarm, random_route
+from policies.env.scenario import EnvConfig, SwarmState, random_route
 from policies.oracle import brute_force, solve
 from policies.profile import BlockProfile, ModelProfile
 from policies.system_model import SystemConfig
@@ -36,7 +36,7 @@ def random_state(seed: int, n_uavs: int, n_blocks: int, task_gb: float) -> Stage
     config = EnvConfig(system=SystemConfig(n_uavs=n_uavs))
     route = random_route(rng, config)
     route[:, 2] = task_gb
-    swarm = Swarm(config, route, rng, (synthetic_profile(rng, n_blocks),))
+    swarm = SwarmState(config, route, rng, (synthetic_profile(rng, n_blocks),))
     swarm.randomise_start()
     swarm.new_task()
     return StageTable.build(swarm.decision)

@@ -13,7 +13,7 @@ from policies.env import EnvConfig, SwarmEnv
 from policies.env.assignment import Assignment
 from policies.env.decision import DecisionState, StageTable
 from policies.env.observation import observe
-from policies.env.scenario import Swarm
+from policies.env.scenario import SwarmState
 from policies.oracle import solve
 from policies.pipeline import expert_steps
 from policies.relabel import follower_orders, relabel
@@ -36,7 +36,7 @@ def renumbered_decision(state: DecisionState, order: np.ndarray) -> DecisionStat
     return dataclasses.replace(state, **changes)
 
 
-def renumbered_swarm(swarm: Swarm, order: np.ndarray) -> Swarm:
+def renumbered_swarm(swarm: SwarmState, order: np.ndarray) -> SwarmState:
     out = copy.deepcopy(swarm)
     for name in PER_UAV:
         setattr(out, name, getattr(swarm, name)[order])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from swarmctl.flight.controller import FlightRecord, Outcome, TargetReached
+from swarmctl.flight.controller import FlightRecord, TargetReached, VehicleOutcome
 from swarmctl.flight.report import build_report
 from swarmctl.flight.state import Reached, VehicleState
 from swarmctl.mission.builder import build_missions
@@ -33,8 +33,8 @@ def test_report_fields_times_and_outcomes() -> None:
     leader.took_off_s, leader.landed_s = 101.0, 268.0
     leader.reached = {s: Reached(1, s, 100.0 + s) for s in plans[0].flown_seqs}
     record = FlightRecord(MISSION, route, plans, states,
-                          outcomes={1: Outcome(1, "completed"),
-                                    2: Outcome(2, "refused", "mission refused (DENIED)")},
+                          outcomes={1: VehicleOutcome(1, "completed"),
+                                    2: VehicleOutcome(2, "refused", "mission refused (DENIED)")},
                           upload_s={1: 0.004}, upload_wall_s=0.006,
                           targets=[TargetReached("A", 1.0, 3, 153.5, 0.6, {})],
                           start_sim_s=100.0, wall_s=3.25)

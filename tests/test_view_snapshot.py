@@ -7,7 +7,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from swarmctl.flight.controller import FlightRecord, Outcome
+from swarmctl.flight.controller import FlightRecord, VehicleOutcome
 from swarmctl.flight.state import VehicleState
 from swarmctl.mission.builder import build_missions
 from swarmctl.mission.files import load_mission
@@ -95,7 +95,7 @@ def test_snapshot_of_a_hand_built_run(tmp_path: Path) -> None:
     record = _record(tmp_path)
     _fly_leader(record)
     record.states[2].feed(_pos(2, 100.0, 10.0, 0, 0), 4.0)
-    record.outcomes[2] = Outcome(2, "lost", "no MAVLink for 5.0 s, last at item 0")
+    record.outcomes[2] = VehicleOutcome(2, "lost", "no MAVLink for 5.0 s, last at item 0")
     doc = snapshot(RunState.of(record), DNN, now=11.0)
     json.dumps(doc, allow_nan=False)  # what the server sends
     assert doc["mission"] == "view <b>small</b> & co"  # raw: the page escapes it

@@ -6,7 +6,7 @@ See docs/system-model.md for the interface (agents, spaces, decoding) and the ca
 from policies.env.assignment import LEADER, Assignment
 from policies.env.decision import DecisionState, Outcome, StageTable, execute
 from policies.env.observation import observation_dim, observe
-from policies.env.scenario import EnvConfig, Route
+from policies.env.scenario import EnvConfig, RouteTargets
 from policies.env.swarm_env import SwarmEnv
 
 __all__ = [
@@ -15,7 +15,7 @@ __all__ = [
     "DecisionState",
     "EnvConfig",
     "Outcome",
-    "Route",
+    "RouteTargets",
     "StageTable",
     "SwarmEnv",
     "execute",

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from policies.env.scenario import Swarm
+from policies.env.scenario import SwarmState
 
 RATIO_CAP = 5.0
 """Largest value a time-over-deadline feature takes."""
@@ -37,7 +37,7 @@ def observation_dim(n_uavs: int) -> int:
     return 6 + 13 * n_uavs + n_uavs * n_uavs
 
 
-def observe(swarm: Swarm, l_completed: int) -> np.ndarray:
+def observe(swarm: SwarmState, l_completed: int) -> np.ndarray:
     """(N, observation_dim(N)) float32: row i is agent `uav_i`'s observation of the decision
     `swarm.decision` about to be made; `l_completed` is the previous task's (0 at the start).
 
@@ -87,7 +87,7 @@ def relabelled_columns(order: np.ndarray) -> np.ndarray:
     """(..., observation_dim(N)) int: the columns that turn an observation row into the same
     row of the swarm relabelled so that its UAV i is UAV `order[..., i]` here (the layout of
     `observe`; the leader stays 0). For relabelling followers, which are exchangeable: the
-    environment draws each one's place, links and load the same way (`Swarm`)."""
+    environment draws each one's place, links and load the same way (`SwarmState`)."""
     n = order.shape[-1]
     per_uav = [order + start for start in (4, 4 + n, 4 + 2 * n)]
     positions = (4 + 3 * n + 3 * order[..., :, None] + np.arange(3)).reshape(*order.shape[:-1], -1)

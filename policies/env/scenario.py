@@ -1,10 +1,10 @@
 """The simulated swarm behind the environment: formation, links, queues, memory, energy, and
 the leader's task stream along a route. Pure numpy; `SwarmEnv` wraps it for PettingZoo.
 
-Route as plain data: targets in visiting order as (east_m, north_m, task_gb), the swarm's
-home at the ENU origin. The data collected at target q is processed while the swarm flies on
-to target q + 1 (Sec. 3.4), one DNN task per synchronisation cycle; after the last target the
-swarm flies home and the episode ends.
+The route as plain data (`RouteTargets`): targets in visiting order as (east_m, north_m,
+task_gb), the swarm's home at the ENU origin. The data collected at target q is processed
+while the swarm flies on to target q + 1 (Sec. 3.4), one DNN task per synchronisation cycle;
+after the last target the swarm flies home and the episode ends.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from policies.env.decision import DecisionState, FrameDemand, Outcome, task_bloc
 from policies.profile import ModelProfile, load_profile
 from policies.system_model import SystemConfig, UtilityWeights
 
-Route = Sequence[tuple[float, float, float]]
+RouteTargets = Sequence[tuple[float, float, float]]
 """Targets in order: (east_m, north_m, task_gb)."""
 
 
@@ -60,7 +60,7 @@ class EnvConfig:
 
 
 @dataclass
-class Swarm:
+class SwarmState:
     """Mutable state of one episode. Index 0 is the leader."""
 
     config: EnvConfig

@@ -19,7 +19,7 @@ from policies import system_model as sm
 from policies.env.assignment import Assignment
 from policies.env.decision import DecisionState, Outcome, execute
 from policies.env.observation import observation_dim, observe
-from policies.env.scenario import EnvConfig, Route, Swarm, load_profiles, random_route
+from policies.env.scenario import EnvConfig, RouteTargets, SwarmState, load_profiles, random_route
 
 
 class SwarmEnv(ParallelEnv):
@@ -32,7 +32,7 @@ class SwarmEnv(ParallelEnv):
 
     metadata = {"name": "swarm_split_inference_v0", "is_parallelizable": True}
 
-    def __init__(self, config: EnvConfig | None = None, route: Route | None = None) -> None:
+    def __init__(self, config: EnvConfig | None = None, route: RouteTargets | None = None) -> None:
         self.config = config = config or EnvConfig()
         self.route = None if route is None else np.asarray(route, dtype=float).reshape(-1, 3)
         if self.route is not None and len(self.route) == 0:
@@ -47,7 +47,7 @@ class SwarmEnv(ParallelEnv):
         self._action_space = spaces.Discrete(self.n_actions)
         self._observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
         self._rng = np.random.default_rng()
-        self.swarm: Swarm | None = None
+        self.swarm: SwarmState | None = None
         self.last_outcome: Outcome | None = None
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -69,7 +69,7 @@ class SwarmEnv(ParallelEnv):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         route = self.route if self.route is not None else random_route(self._rng, self.config)
-        self.swarm = Swarm(self.config, route, self._rng, self.profiles)
+        self.swarm = SwarmState(self.config, route, self._rng, self.profiles)
         if self.route is None:
             self.swarm.randomise_start()
         self.swarm.new_task()

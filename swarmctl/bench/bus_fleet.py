@@ -35,7 +35,7 @@ from vehicles_sim.bus.assignment import AssignmentMsg
 from vehicles_sim.bus.codec import StageTrace, TensorFrame, decode_tensors
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.liveliness import VehicleWatcher
-from vehicles_sim.bus.policy_msg import PolicyMeta, PolicySlot, sign
+from vehicles_sim.bus.policy_msg import PolicyHeader, PolicySlot, sign
 from vehicles_sim.bus.session import (
     declare_publisher,
     declare_subscriber,
@@ -274,13 +274,12 @@ def _profile_rows(runs: list[SplitRun], states: list[dict[str, torch.Tensor]],
 
 def _checkpoint(directory: Path, n_uavs: int, obs: int, act: int, seed: int) -> Path:
     from policies.actors import make_actor
-    from policies.checkpoint import PolicyMeta as CheckpointMeta
-    from policies.checkpoint import save_policy
+    from policies.checkpoint import PolicyMeta, save_policy
     from policies.maddpg import MADDPGConfig
 
     with torch_settings(seed=seed):
         actor = make_actor("mlp", obs + n_uavs, act, hidden=64)
-    save_policy(directory, actor, CheckpointMeta("maddpg", MADDPGConfig(actor="mlp", hidden=64),
+    save_policy(directory, actor, PolicyMeta("maddpg", MADDPGConfig(actor="mlp", hidden=64),
                                                  [f"uav_{i}" for i in range(n_uavs)], obs, act,
                                                  made_by="swarmctl bench bus"))
     return directory
@@ -325,7 +324,7 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
         for v in range(1, rounds + 1):
             weights, arch, _, _ = checkpoint_weights(
                 _checkpoint(Path(tmp) / str(v), n, obs_shape[0], act_shape[0], v))
-            messages.append(sign(PolicyMeta(v, arch, obs_shape, act_shape), weights, KEY))
+            messages.append(sign(PolicyHeader(v, arch, obs_shape, act_shape), weights, KEY))
         worker = threading.Thread(target=decide)
         worker.start()
         for v, message in enumerate(messages, start=1):

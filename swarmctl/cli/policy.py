@@ -110,7 +110,7 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
          as_json: bool) -> None:
     """Sign CHECKPOINT (a policy directory) and swap it into every vehicle of the run."""
     from swarmctl.dnn.policy_push import Pusher, checkpoint_weights, discover
-    from vehicles_sim.bus.policy_msg import PolicyMeta, load_key, sign
+    from vehicles_sim.bus.policy_msg import PolicyHeader, load_key, sign
 
     try:
         key = load_key(key_file)
@@ -127,7 +127,7 @@ def push(checkpoint: Path, key_file: Path, version: int | None, timeout: float,
             raise UserError(f"no vehicle of run {run!r} answered at {where.endpoint}")
         version = version or max(a.running for a in status.values()) + 1
         pusher = Pusher(session, run)
-        acks, took = pusher.push(sign(PolicyMeta(version, arch, obs, act), weights, key),
+        acks, took = pusher.push(sign(PolicyHeader(version, arch, obs, act), weights, key),
                                  set(expected or status), timeout)
         pusher.close()
     finally:

@@ -3,8 +3,8 @@
 `policies.env.SwarmEnv` holds the swarm the policy was trained on (formation, links, queues,
 memory, energy); here it is built on the planned route, and at each target the leader
 reaches, the env is placed at the start of that target's leg and issues the tasks of the
-data collected there (`Swarm.new_task`: task type, size, deadline, the decision state),
-one per synchronisation cycle, each applied with `Swarm.advance` once it is decided. So
+data collected there (`SwarmState.new_task`: task type, size, deadline, the decision state),
+one per synchronisation cycle, each applied with `SwarmState.advance` once it is decided. So
 the policy sees the observations (Eq. 32) it was trained on, and the modelled latency,
 energy and utility of every task come from the same `execute` the env scores with.
 """

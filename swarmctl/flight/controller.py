@@ -2,7 +2,7 @@
 
 The controller owns the order of things and the fate of each vehicle; the wire lives in
 `link`, what the ground knows in `state`, the report in `report`. Each vehicle ends in
-one `Outcome` with a reason, so one vehicle that never answers, refuses its mission, hits a
+one `VehicleOutcome` with a reason, so one vehicle that never answers, refuses its mission, hits a
 failsafe or goes silent is reported by sysid while the others fly on.
 
 Every target the leader reaches is announced as a `TargetReached` to the hooks given to the
@@ -63,7 +63,7 @@ TargetHook = Callable[[TargetReached], Awaitable[None]]
 
 
 @dataclass(frozen=True)
-class Outcome:
+class VehicleOutcome:
     sysid: int
     status: Status
     reason: str | None = None
@@ -102,7 +102,7 @@ class FlightRecord:
     route: Route
     plans: list[UploadPlan]
     states: dict[int, VehicleState]
-    outcomes: dict[int, Outcome] = field(default_factory=dict)
+    outcomes: dict[int, VehicleOutcome] = field(default_factory=dict)
     upload_s: dict[int, float] = field(default_factory=dict)
     upload_wall_s: float = 0.0
     """Wall time from the first upload to the last verified read-back, all vehicles."""
@@ -201,7 +201,7 @@ class Controller:
 
     def _resolve(self, sysid: int, status: Status, reason: str | None = None) -> None:
         if sysid not in self.record.outcomes:
-            self.record.outcomes[sysid] = Outcome(sysid, status, reason)
+            self.record.outcomes[sysid] = VehicleOutcome(sysid, status, reason)
             self.notify(f"vehicle {sysid}: {status}" + (f" ({reason})" if reason else ""))
 
     async def _prepare(self, link: CommandLink) -> None:

@@ -21,7 +21,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from swarmctl.errors import UserError
-from swarmctl.flight.controller import Outcome
+from swarmctl.flight.controller import VehicleOutcome
 from swarmctl.flight.state import VehicleState
 from swarmctl.mission.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MissionItem
 from swarmctl.mission.plan_files import read_qgc_plan
@@ -155,7 +155,7 @@ class Replay:
         now = packets[0][0] + (self.clock() - self._t0) * self.rate
         self._feed(now)
         report = self.files.report
-        outcomes = {int(s): Outcome(int(s), row["status"], row["reason"])
+        outcomes = {int(s): VehicleOutcome(int(s), row["status"], row["reason"])
                     for s, row in report["vehicles"].items()} if self.ended else {}
         run = RunState(report["mission"], self.files.route, self.files.plans, self.states,
                        outcomes, self.start_sim_s)

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from swarmctl.flight.controller import ControllerConfig, FlightRecord, Outcome
+from swarmctl.flight.controller import ControllerConfig, FlightRecord, VehicleOutcome
 from swarmctl.flight.state import TrackPoint, VehicleState
 from swarmctl.mission.route import Route
 from swarmctl.mission.upload import UploadPlan
@@ -40,7 +40,7 @@ class RunState:
     route: Route
     plans: Sequence[UploadPlan]
     states: Mapping[int, VehicleState]
-    outcomes: Mapping[int, Outcome]
+    outcomes: Mapping[int, VehicleOutcome]
     start_sim_s: float | None
 
     @classmethod
@@ -116,7 +116,8 @@ def _bus_down(dnn: Mapping[str, Any] | None) -> set[int] | None:
     return {sysid for sysid, event in last.items() if event == "left"}
 
 
-def _link(state: VehicleState, outcome: Outcome | None, now: float) -> tuple[str, float | None]:
+def _link(state: VehicleState, outcome: VehicleOutcome | None,
+          now: float) -> tuple[str, float | None]:
     """(ok | stale | lost | none, wall seconds since last heard)."""
     heard = state.last_heard_wall
     ago = None if heard is None else max(0.0, now - heard)

@@ -51,7 +51,7 @@ class PolicyRejected(ValueError):
 
 
 @dataclass(frozen=True)
-class PolicyMeta:
+class PolicyHeader:
     """What a vehicle checks before it swaps: the version and the policy's interface."""
 
     version: int
@@ -62,7 +62,7 @@ class PolicyMeta:
 
 @dataclass(frozen=True)
 class PolicyMessage:
-    meta: PolicyMeta
+    meta: PolicyHeader
     weights: bytes
     """The safetensors file as bytes (load with `safetensors.torch.load`)."""
 
@@ -83,7 +83,7 @@ def load_key(path: Path) -> bytes:
     return key
 
 
-def _pack(meta: PolicyMeta, weights: bytes, key: bytes | None) -> bytes:
+def _pack(meta: PolicyHeader, weights: bytes, key: bytes | None) -> bytes:
     body = json.dumps({"version": meta.version, "architecture": meta.architecture,
                        "obs_shape": list(meta.obs_shape), "act_shape": list(meta.act_shape)},
                       separators=(",", ":")).encode()
@@ -94,12 +94,12 @@ def _pack(meta: PolicyMeta, weights: bytes, key: bytes | None) -> bytes:
     return signed + hmac.digest(key, signed, "sha256")
 
 
-def sign(meta: PolicyMeta, weights: bytes, key: bytes) -> bytes:
+def sign(meta: PolicyHeader, weights: bytes, key: bytes) -> bytes:
     """A policy message with its HMAC-SHA256 over metadata and weights."""
     return _pack(meta, weights, key)
 
 
-def encode_unsigned(meta: PolicyMeta, weights: bytes) -> bytes:
+def encode_unsigned(meta: PolicyHeader, weights: bytes) -> bytes:
     """What a pusher without the key would send; `verify` rejects it as `unsigned`."""
     return _pack(meta, weights, None)
 
@@ -112,7 +112,7 @@ def _shape(value: object, name: str) -> tuple[int, ...]:
     return tuple(value)
 
 
-def _meta(raw: bytes) -> PolicyMeta:
+def _meta(raw: bytes) -> PolicyHeader:
     try:
         meta = json.loads(raw)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -127,7 +127,7 @@ def _meta(raw: bytes) -> PolicyMeta:
         raise PolicyRejected("malformed", f"metadata version {version!r} is not an integer >= 0")
     if not isinstance(arch, str) or not arch:
         raise PolicyRejected("malformed", f"metadata architecture {arch!r} is not a name")
-    return PolicyMeta(version, arch, _shape(meta.get("obs_shape"), "obs_shape"),
+    return PolicyHeader(version, arch, _shape(meta.get("obs_shape"), "obs_shape"),
                       _shape(meta.get("act_shape"), "act_shape"))
 
 
