@@ -65,15 +65,18 @@ def _terminate_as_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any = None,
-               web_view: str | None = None) -> Any:
+async def _fly(mission: Any, route: Any, opts: Any, console: Console, out: Path,
+               dnn: Any = None, web_view: str | None = None) -> Any:
     """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up.
 
     With a DNN stage, every vehicle must be on the bus before the flight starts, and the
-    stage's summary joins the record. `web_view` ([HOST:]PORT) also serves the browser
-    view (swarmctl.view) on this loop until the flight ends."""
+    stage's summary joins the record. The browser view's snapshot is kept in OUT/live.json
+    while the flight runs (`swarmctl view OUT --attach`); `web_view` ([HOST:]PORT) also
+    serves the view (swarmctl.view) on this loop until the flight ends."""
     from swarmctl.flight_run import execute
     from swarmctl.live_view import LiveView
+    from swarmctl.view.live import LiveSource
+    from swarmctl.view.live_file import LIVE_FILE, LiveFileWriter
 
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -95,10 +98,12 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
             await asyncio.sleep(0.25)
 
     web: Any = None
+    source = LiveSource(dnn.stage if dnn is not None else None)
+    live_file = LiveFileWriter(source, out / LIVE_FILE)
+    (out / LIVE_FILE).unlink(missing_ok=True)  # an earlier run's, ended: not this one
 
     def ready(controller: Any) -> None:
-        if web is not None:
-            web.follow(controller.record)
+        source.record = controller.record
         view = LiveView(controller.record, console)
         view.__enter__()
         controller.notify = view.line
@@ -107,11 +112,12 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
         views.append(view)
 
     refresher = loop.create_task(refresh())
+    writer = loop.create_task(live_file.run())
     try:
         if web_view is not None:
             from swarmctl.view.live import open_live_view
 
-            web = await open_live_view(web_view, dnn.stage if dnn is not None else None)
+            web = await open_live_view(web_view, source)
             console.print(f"view: {web.url}", highlight=False, markup=False)
         hooks = []
         if dnn is not None:
@@ -126,6 +132,10 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
             record.dnn = dnn.stage.summary()
         return record
     finally:
+        source.ended = True
+        writer.cancel()
+        with contextlib.suppress(OSError):
+            live_file.write()  # the last snapshot, marked ended
         if web is not None:
             await web.close()
         refresher.cancel()
@@ -280,7 +290,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             if processes:
                 opts = stack.enter_context(_vehicle_processes(mission, opts, stage,
                                                               signing_key, ready_timeout))
-            record = asyncio.run(_fly(mission, route, opts, console, stage, web_view))
+            record = asyncio.run(_fly(mission, route, opts, console, out, stage, web_view))
         report = write_outputs(out, record, speedup)
         _print_summary(console, mission.name, report, out)
         if as_json:

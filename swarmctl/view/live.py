@@ -1,4 +1,4 @@
-"""`swarmctl run --view`: the flight being flown, as the view's snapshot source."""
+"""`swarmctl run`: the flight being flown, as the snapshot source of `--view` and live.json."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class LiveSource:
 
 
 class BrowserView:
-    """The served view of one flight: `follow` the controller's record, `close` at the end."""
+    """The served view of one flight; `close` at the end."""
 
     def __init__(self, server: ViewServer, source: LiveSource):
         self.server, self.source = server, source
@@ -41,18 +41,14 @@ class BrowserView:
     def url(self) -> str:
         return self.server.url
 
-    def follow(self, record: FlightRecord) -> None:
-        self.source.record = record
-
     async def close(self) -> None:
         """The pages keep the last snapshot, marked ended."""
         self.source.ended = True
         await self.server.close()
 
 
-async def open_live_view(address: str, stage: Any = None) -> BrowserView:
+async def open_live_view(address: str, source: LiveSource) -> BrowserView:
     """Listen on `address` ([HOST:]PORT, loopback unless a host is named) before the flight,
     so a taken port fails the run before anything flies."""
-    source = LiveSource(stage)
     host, port = parse_address(address)
     return BrowserView(await ViewServer(source, host, port).start(), source)
