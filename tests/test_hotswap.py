@@ -15,7 +15,9 @@ from click.testing import CliRunner
 from swarmctl.cli import app
 from swarmctl.dnn_run import BusOptions, DnnRun
 from swarmctl.planner.routes import plan
+from swarmctl.view.snapshot import RunState, snapshot
 from tests.dnn_helpers import demo_mission, reached, write_checkpoint
+from tests.test_view_snapshot import _record
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 from vehicles_sim.bus.policy_msg import PolicyMeta, sign
 from vehicles_sim.bus.session import open_session
@@ -80,9 +82,15 @@ def test_good_push_swaps_and_tampered_push_is_refused(tmp_path: Path) -> None:
         assert {v: s["running"] for v, s in json.loads(status.output).items()} == {
             str(v): 1 for v in range(4)}
         summary = stage.summary()
+        version = stage.slot.version
     assert summary["policy_versions"] == {"0": 2, "1": 4}
     assert [r["policy_version"] for r in summary["per_task"]] == [0, 0, 1, 1, 1, 1]
     assert summary["completed"] == summary["tasks"] == 6 and summary["lost"] == 0
+    # The browser view shows the swap where it happened: the first task version 1 decided.
+    doc = snapshot(RunState.of(_record(tmp_path)), summary, now=0.0, policy_version=version)
+    assert doc["dnn"]["swaps"] == [{"task": summary["per_task"][2]["task"], "from": 0, "to": 1}]
+    assert doc["dnn"]["policy_version"] == 1
+    assert [r["policy_version"] for r in doc["dnn"]["rows"]] == [0, 0, 1, 1, 1, 1]
 
 
 def test_a_vehicle_process_loads_the_policy_builder_before_any_push() -> None:
