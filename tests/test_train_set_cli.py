@@ -27,7 +27,8 @@ def tiny_set_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_train_set_writes_the_policy_its_log_and_how_it_was_made(tiny_set_policy: Path) -> None:
     meta = json.loads((tiny_set_policy / "policy.json").read_text())
     assert meta["kind"] == "set-actor" and meta["algo"] == "gdm-set"
-    assert meta["config"] == {"actor": "diffusion", "hidden": 16, "diffusion_steps": 2}
+    assert meta["config"] == {"actor": "diffusion", "hidden": 16, "diffusion_steps": 2,
+                              "prior_estimate": 0}
     assert meta["teacher"]["sizes"] == [4, 14] and meta["teacher"]["search_width"] == 4
     assert meta["decisions"] == 24
     rows = list(csv.DictReader((tiny_set_policy / "fit.csv").open()))
