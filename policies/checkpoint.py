@@ -10,6 +10,7 @@ parameters), so a resumed run continues exactly where it stopped.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from safetensors.torch import load_file, save_file
 
 from policies.actors import make_actor
 from policies.maddpg import MADDPG, ActorPolicy, MADDPGConfig, actor_input_dim
+from policies.policy import DecisionSource
 from policies.replay import ReplayBuffer
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
@@ -92,7 +94,7 @@ def build_actor(meta: PolicyMeta) -> torch.nn.Module:
                       meta.n_actions, hidden=cfg.hidden, steps=cfg.diffusion_steps)
 
 
-def load_policy(name: str | Path = "default", env: Any = None) -> ActorPolicy:
+def load_policy(name: str | Path = "default", env: DecisionSource | None = None) -> ActorPolicy:
     """The policy in a directory (or `default`, a shipped one) as a ready `Policy`; `env`
     (whose `.decision` it reads) is needed by the pipeline decoder."""
     meta = read_policy_meta(name)
@@ -147,7 +149,7 @@ def load_training(directory: Path, learner: MADDPG, replay: ReplayBuffer,
     return meta["counters"]
 
 
-def _atomic(path: Path, write: Any) -> None:
+def _atomic(path: Path, write: Callable[[Path], object]) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     write(tmp)
     tmp.replace(path)

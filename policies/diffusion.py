@@ -54,6 +54,11 @@ def vp_schedule(steps: int, beta_min: float = 0.1, beta_max: float = 10.0) -> Sc
                     alpha_bars=torch.cumprod(alphas, 0).float())
 
 
+def _linears(seq: nn.Sequential) -> list[nn.Linear]:
+    """The Linear layers of `seq`, in order, typed as such (its items are typed Module)."""
+    return [m for m in seq if isinstance(m, nn.Linear)]
+
+
 def timestep_embedding(t: Tensor, dim: int) -> Tensor:
     """Sinusoidal embedding of the step t (Vaswani et al.), shape (len(t), dim)."""
     half = dim // 2
@@ -93,13 +98,14 @@ class EpsilonNet(nn.Module):
 
     def condition_weights(self) -> tuple[Tensor, Tensor]:
         """The first layer's weight on g (a view) and its bias."""
-        first = self.net[0]
+        first = _linears(self.net)[0]
         return first.weight[:, self.action_dim:first.in_features - self.t_dim], first.bias
 
     def step_share(self, t: Tensor) -> Tensor:
         """emb(t)'s share of the first layer, emb = MLP(sinusoidal(t)): (len(t), hidden)."""
-        emb = self.t_mlp(timestep_embedding(t, self.t_dim).to(self.net[0].weight.dtype))
-        return F.linear(emb, self.net[0].weight[:, -self.t_dim:])
+        first = _linears(self.net)[0]
+        emb = self.t_mlp(timestep_embedding(t, self.t_dim).to(first.weight.dtype))
+        return F.linear(emb, first.weight[:, -self.t_dim:])
 
     def forward(self, x_t: Tensor, cond: Tensor, t: Tensor) -> Tensor:
         """eps_theta from x_t, `condition(g)` and the steps t (one per row)."""
@@ -108,7 +114,7 @@ class EpsilonNet(nn.Module):
     def layers(self) -> tuple[Tensor, ...]:
         """The weights `predict` multiplies by: x_t's share of the first layer, then the
         second and last layers' weights and biases (views, so they follow every update)."""
-        first, _, hidden, _, out = self.net
+        first, hidden, out = _linears(self.net)
         return (first.weight[:, : self.action_dim], hidden.weight, hidden.bias, out.weight,
                 out.bias)
 
@@ -116,8 +122,8 @@ class EpsilonNet(nn.Module):
         """Every tensor `step_share`, `layers` and `condition` read: what a cached chain
         depends on. Listed rather than walked with `parameters()`, which costs ~0.1 ms a
         decision."""
-        t_in, _, t_out = self.t_mlp
-        first, _, hidden, _, out = self.net
+        t_in, t_out = _linears(self.t_mlp)
+        first, hidden, out = _linears(self.net)
         return (t_in.weight, t_in.bias, t_out.weight, t_out.bias, first.weight, first.bias,
                 hidden.weight, hidden.bias, out.weight, out.bias)
 
@@ -178,6 +184,10 @@ class _Folded:
 
 class Diffusion(nn.Module):
     """A conditional DDPM over R^action_dim: reverse sampling (Eqs. 27-30) and Eq. 31's loss."""
+
+    betas: Tensor
+    alphas: Tensor
+    alpha_bars: Tensor
 
     def __init__(self, obs_dim: int, action_dim: int, steps: int = 5, hidden: int = 256):
         super().__init__()

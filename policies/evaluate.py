@@ -20,18 +20,22 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from policies.train import EnvSpec
+
+if TYPE_CHECKING:
+    from policies.env.swarm_env import SwarmEnv
+    from policies.policy import Policy
 
 METHODS = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", "gdm-set", "mlp-set",
            "gdm-set-rl", "mlp-set-rl", "greedy", "best-single", "decoder-only", "set-prior",
            "search", "search-100x", "oracle")
 """The methods of `swarmctl eval --against all`, in table order."""
 
-PolicyFactory = Callable[[Any], Any]
+PolicyFactory = Callable[["SwarmEnv"], "Policy"]
 """env -> Policy (baselines read the env's exact state; learned policies ignore it)."""
 
 
@@ -65,7 +69,9 @@ def score_states(factories: Mapping[str, list[PolicyFactory]], spec: EnvSpec, st
     for k in range(states):
         observations, _ = env.reset(seed=state_seed(seed, k))
         policies = {name: [make(env) for make in makers] for name, makers in factories.items()}
-        task_gb = float(env.swarm.route[min(env.swarm.leg, len(env.swarm.route) - 1), 2])
+        swarm = env.swarm
+        assert swarm is not None, "reset() draws the swarm"
+        task_gb = float(swarm.route[min(swarm.leg, len(swarm.route) - 1), 2])
         nothing = env.evaluate(env.decode({})).utility
         for name, members in policies.items():
             for i, policy in enumerate(members):

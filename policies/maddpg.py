@@ -20,16 +20,18 @@ import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from policies.actors import ActorKind, make_actor
+from policies.actors import ActorKind, DiffusionActor, make_actor
+from policies.diffusion import Diffusion
 from policies.env.decision import DecisionState
 from policies.pipeline import context_dim, decode
+from policies.policy import DecisionSource
 from policies.replay import Batch, StepBatch
 
 Decoder = Literal["independent", "pipeline"]
@@ -302,8 +304,10 @@ class MADDPG:
         x_0 = 2.0 * F.one_hot(expert, self.n_actions).float() - 1.0
         return self._diffusion().denoising_loss(x_0, obs)
 
-    def _diffusion(self) -> Any:
-        return self.actor.diffusion  # type: ignore[union-attr]
+    def _diffusion(self) -> Diffusion:
+        """The diffusion model of the actor (only called where `config.actor` is one)."""
+        assert isinstance(self.actor, DiffusionActor)
+        return self.actor.diffusion
 
     def modules(self) -> dict[str, nn.Module]:
         out = {"actor": self.actor, "critic": self.critic, "target_critic": self.target_critic}
@@ -360,13 +364,13 @@ class ActorPolicy:
     swarm's policy) cannot decide with it."""
 
     def __init__(self, actor: nn.Module, agents: Sequence[str], decoder: Decoder = "independent",
-                 env: Any = None):
+                 env: DecisionSource | None = None):
         self.actor = actor.eval()
         self.agents = list(agents)
         self.decoder = decoder
         self.env = env
 
-    def bound(self, env: Any) -> ActorPolicy:
+    def bound(self, env: DecisionSource) -> ActorPolicy:
         """The same actor deciding in `env`'s decisions."""
         return ActorPolicy(self.actor, self.agents, self.decoder, env)
 

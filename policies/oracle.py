@@ -59,7 +59,7 @@ def solve(table: StageTable) -> OracleResult:
     const = np.array([terminal_constant(state, b) for b in range(n_blocks + 1)])
     channel = (np.arange(n_blocks + 1) == n_blocks).astype(int)  # AoI counts once complete
     # Last stage end b with any feasible move from (u, a): later ends cannot be reached.
-    reach = table.feasible.any(axis=3)
+    reach = np.asarray(table.feasible.any(axis=3))  # an array: numpy's stubs allow a scalar
     last_end = np.where(reach.any(axis=2), n_blocks - np.argmax(reach[:, :, ::-1], axis=2), -1)
     ceil_complete, ceil_incomplete = _ceilings(table, const)
     seed = greedy(table)  # a good incumbent from the start lets the bound prune early

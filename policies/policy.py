@@ -12,10 +12,13 @@ baselines read the exact decision state) take the environment in their construct
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Protocol, runtime_checkable
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from policies.env.decision import DecisionState
 
 
 @runtime_checkable
@@ -23,3 +26,17 @@ class Policy(Protocol):
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, int]:
         """One action per agent for the current synchronisation cycle."""
         ...
+
+
+class DecisionSource(Protocol):
+    """Where a policy that reads the exact state finds the current decision: `SwarmEnv`."""
+
+    @property
+    def decision(self) -> DecisionState: ...
+
+
+class AgentDecisionSource(DecisionSource, Protocol):
+    """A `DecisionSource` that also names the agents it asks for actions (`SwarmEnv`)."""
+
+    @property
+    def possible_agents(self) -> Sequence[str]: ...

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +44,7 @@ from policies.pipeline import (
     moves,
     walk,
 )
+from policies.policy import AgentDecisionSource
 from policies.set_numpy import numpy_forward
 
 ENTRY_FEATURES = 22
@@ -188,6 +189,12 @@ class _Scorer(nn.Module):
         return F.linear(h, w[:, :width], layer.bias) + step
 
 
+def _linear(module: nn.Module) -> nn.Linear:
+    """A Sequential's item as the nn.Linear it was built as (indexing is typed Module)."""
+    assert isinstance(module, nn.Linear)
+    return module
+
+
 def _start_at_zero(layer: nn.Linear) -> None:
     """A last layer of zeros: the untrained correction is 0, the scorer the prior alone."""
     nn.init.zeros_(layer.weight)
@@ -200,11 +207,12 @@ class TokenMLP(_Scorer):
     def __init__(self, hidden: int, prior_estimate: int = 0) -> None:
         super().__init__(hidden, prior_estimate)
         self.net = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.SiLU(), nn.Linear(hidden, 1))
-        _start_at_zero(self.net[-1])
+        _start_at_zero(_linear(self.net[-1]))
 
     def forward(self, tokens: Tensor, valid: Tensor | None = None) -> Tensor:
         first, act, out = self.net
-        return self.prior(tokens) + out(act(self.pooled(first, tokens, valid))).squeeze(-1)
+        return self.prior(tokens) + out(act(self.pooled(_linear(first), tokens, valid))
+                                        ).squeeze(-1)
 
 
 class TokenDiffusion(_Scorer):
@@ -212,6 +220,10 @@ class TokenDiffusion(_Scorer):
     schedule of `policies.diffusion`, and its reverse chain from x_T = 0 (Eq. 27's mean,
     Eq. 30, without z) as the correction added to the prior. The token's share of the first
     layer is computed once per chain, not once per step."""
+
+    betas: Tensor
+    alphas: Tensor
+    alpha_bars: Tensor
 
     def __init__(self, hidden: int, steps: int, prior_estimate: int = 0) -> None:
         super().__init__(hidden, prior_estimate)
@@ -226,7 +238,7 @@ class TokenDiffusion(_Scorer):
         self.t_emb = nn.Embedding(steps, hidden)
         self.body = nn.Sequential(nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
                                   nn.Linear(hidden, 1))
-        _start_at_zero(self.body[-1])
+        _start_at_zero(_linear(self.body[-1]))
 
     @property
     def steps(self) -> int:
@@ -234,7 +246,7 @@ class TokenDiffusion(_Scorer):
 
     def _eps(self, h: Tensor) -> Tensor:
         """eps_theta from the first layer's output h = cond(token) + x_t's share + t's."""
-        hidden, out = self.body[1], self.body[3]
+        hidden, out = _linear(self.body[1]), _linear(self.body[3])
         h = F.silu(F.linear(F.silu(h), hidden.weight, hidden.bias))
         return F.linear(h, out.weight, out.bias).squeeze(-1)
 
@@ -299,7 +311,7 @@ class SetPolicy:
     """A `Policy` for any swarm: decides `env.decision` with `decode_tokens` and the scorer,
     which scores only the `keep` most promising moves of each step (`kept_tokens`)."""
 
-    def __init__(self, scorer: nn.Module, env: Any = None, name: str = "set",
+    def __init__(self, scorer: nn.Module, env: AgentDecisionSource | None = None, name: str = "set",
                  keep: int = TOKENS_SCORED,
                  forward: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         self.scorer = scorer.eval()
@@ -322,13 +334,15 @@ class SetPolicy:
     def choose(self, state: DecisionState) -> Assignment:
         return decode_tokens(state, self.score, self.keep, self.keep_by)
 
-    def act(self, observations: Any) -> dict[str, int]:
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, int]:
+        if self.env is None:
+            raise ValueError("a set policy decides on its env's decision state: bind one first")
         state = self.env.decision
         actions = self.choose(state).to_actions(state.n_uavs)
         return {a: actions[i] for i, a in enumerate(self.env.possible_agents)
                 if a in observations}
 
-    def bound(self, env: Any) -> SetPolicy:
+    def bound(self, env: AgentDecisionSource) -> SetPolicy:
         """The same weights deciding on `env` (what `swarmctl eval` builds per state)."""
         return SetPolicy(self.scorer, env, self.name, self.keep, self.forward)
 
@@ -380,7 +394,7 @@ def set_architecture(actor: str) -> str:
 
 
 def set_policy_from(meta: dict[str, Any], tensors: dict[str, Tensor], where: str,
-                    env: Any = None) -> SetPolicy:
+                    env: AgentDecisionSource | None = None) -> SetPolicy:
     """The set policy a `policy.json` (`meta`) and its weights describe, checked first."""
     if meta.get("kind") != KIND or meta.get("features") != ENTRY_FEATURES:
         raise ValueError(f"{where}: not a set-actor policy of {ENTRY_FEATURES} features")

@@ -11,10 +11,14 @@ equations on float32 arrays. `tests/test_set_actor.py` holds it to the torch for
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import nn
+
+if TYPE_CHECKING:  # set_actor imports this module
+    from policies.set_actor import TokenDiffusion, TokenMLP
 
 Array = np.ndarray
 
@@ -31,7 +35,7 @@ def _weights(module: nn.Module) -> dict[str, Array]:
 class _NumpyScorer:
     """The shared part of both scorers: the prior and the pooled first layer."""
 
-    def __init__(self, module: nn.Module, pooled_layer: str) -> None:
+    def __init__(self, module: TokenMLP | TokenDiffusion, pooled_layer: str) -> None:
         w = _weights(module)
         self.prior_weight = np.float32(w["prior_weight"])
         self.phi = (w["phi.0.weight"].T, w["phi.0.bias"], w["phi.2.weight"].T, w["phi.2.bias"])
@@ -40,7 +44,7 @@ class _NumpyScorer:
         self.own, self.top, self.mean = (layer[:, k * width:(k + 1) * width].T for k in range(3))
         self.bias = w[f"{pooled_layer}.bias"]
         self.w = w
-        self.prior_column: int = module.prior_column
+        self.prior_column = module.prior_column
 
     def pooled(self, tokens: Array) -> Array:
         w1, b1, w2, b2 = self.phi
@@ -53,7 +57,7 @@ class _NumpyScorer:
 
 
 class _NumpyMLP(_NumpyScorer):
-    def __init__(self, module: nn.Module) -> None:
+    def __init__(self, module: TokenMLP) -> None:
         super().__init__(module, "net.0")
         self.out = (self.w["net.2.weight"][0], self.w["net.2.bias"][0])
 
@@ -63,7 +67,7 @@ class _NumpyMLP(_NumpyScorer):
 
 
 class _NumpyDiffusion(_NumpyScorer):
-    def __init__(self, module: nn.Module) -> None:
+    def __init__(self, module: TokenDiffusion) -> None:
         super().__init__(module, "cond")
         w = self.w
         self.x_weight = w["x_in.weight"][:, 0]

@@ -340,20 +340,24 @@ def c2_uav_count(n_stages: int, n_uavs: int) -> bool:
     return 1 <= n_stages <= n_uavs
 
 
-def c3_memory(stage_memory_bytes: ArrayLike, memory_threshold_bytes: ArrayLike) -> NDArray:
+def c3_memory(
+    stage_memory_bytes: ArrayLike, memory_threshold_bytes: ArrayLike
+) -> NDArray[np.bool_]:
     """C3 (Eq. 23c): the memory of a stage's blocks fits in the UAV's free memory."""
     return np.asarray(stage_memory_bytes) <= np.asarray(memory_threshold_bytes)
 
 
 def c4_energy(
     comp_j: ArrayLike, trans_j: ArrayLike, fly_j: ArrayLike, energy_threshold_j: ArrayLike
-) -> NDArray:
+) -> NDArray[np.bool_]:
     """C4 (Eq. 23d): e_comp + e_trans + e_fly <= e_threshold."""
     spent = np.asarray(comp_j) + np.asarray(trans_j) + np.asarray(fly_j)
     return spent <= np.asarray(energy_threshold_j)
 
 
-def c5_return(rendez_j: ArrayLike, energy_threshold_j: ArrayLike, spent_j: ArrayLike) -> NDArray:
+def c5_return(
+    rendez_j: ArrayLike, energy_threshold_j: ArrayLike, spent_j: ArrayLike
+) -> NDArray[np.bool_]:
     """C5 (Eq. 23e): what is left after the step still covers the flight home."""
     return np.asarray(rendez_j) <= np.asarray(energy_threshold_j) - np.asarray(spent_j)
 
@@ -365,7 +369,7 @@ def c6_visits(visited: Sequence[int]) -> bool:
 
 def c7_deadline(
     await_s: ArrayLike, trans_s: ArrayLike, comp_s: ArrayLike, deadline_s: ArrayLike
-) -> NDArray:
+) -> NDArray[np.bool_]:
     """C7 (Eq. 23g): each stage's t_await + t_trans + t_comp stays within tau."""
     return np.asarray(await_s) + np.asarray(trans_s) + np.asarray(comp_s) <= np.asarray(deadline_s)
 
@@ -387,6 +391,8 @@ def group_reward(u2: float, u3: float, w: UtilityWeights = UtilityWeights()) -> 
     return w.epsilon * u2 + w.theta * u3
 
 
-def reward(individual: ArrayLike, group: float, w: UtilityWeights = UtilityWeights()) -> NDArray:
+def reward(
+    individual: ArrayLike, group: float, w: UtilityWeights = UtilityWeights()
+) -> NDArray[np.float64]:
     """Eq. 35: r_t^n = vartheta r^indiv + (1 - vartheta) r^group."""
     return w.vartheta * np.asarray(individual, dtype=float) + (1.0 - w.vartheta) * group

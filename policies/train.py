@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import csv
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, TypedDict, cast
 
 import numpy as np
+from gymnasium import spaces
 
 from policies.checkpoint import (
     TRAIN_META,
@@ -32,17 +33,58 @@ from policies.relabel import follower_orders, relabel
 from policies.replay import ReplayBuffer, StepBuffer
 from policies.torch_state import torch_settings
 
+if TYPE_CHECKING:
+    from policies.env.swarm_env import SwarmEnv
+    from policies.policy import DecisionSource
+
 LOG_NAME = "episodes.csv"
 LOG_FIELDS = ("episode", "steps", "reward", "utility", "epsilon", "update_ms", "critic_loss",
               "actor_loss", "wall_s")
 
-EnvFactory = Callable[[], Any]
+Observations = dict[str, np.ndarray]
+Infos = dict[str, dict[str, Any]]
+"""PettingZoo's per-agent info dicts: whatever the environment reports."""
+
+
+class TrainingEnv(Protocol):
+    """What the loop uses of a PettingZoo ParallelEnv (pettingzoo ships no types)."""
+
+    @property
+    def possible_agents(self) -> Sequence[str]: ...
+
+    @property
+    def agents(self) -> Sequence[str]: ...
+
+    def observation_space(self, agent: str) -> spaces.Box: ...
+
+    def action_space(self, agent: str) -> spaces.Discrete: ...
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Observations, Infos]: ...
+
+    def step(self, actions: Mapping[str, int]) -> tuple[
+            Observations, dict[str, float], dict[str, bool], dict[str, bool], Infos]: ...
+
+
+class ProgressQueue(Protocol):
+    """Where `run_job` reports finished episodes: a multiprocessing queue, or a stand-in."""
+
+    def put(self, item: tuple[str, EpisodeLog], /) -> None: ...
+
+
+EnvFactory = Callable[[], TrainingEnv]
 """Builds a fresh ParallelEnv; called once per run (in the run's own process)."""
-Expert = Callable[[Any], Assignment]
+Expert = Callable[["DecisionSource"], Assignment]
 """env -> the expert's assignment in the env's current decision."""
 
 
-def oracle_assignment(env: Any) -> Assignment:
+def _deciding(env: TrainingEnv) -> DecisionSource:
+    """`env` as the source of the exact decision state that the pipeline decoder and the
+    expert read: only `SwarmEnv` is one, and only it is trained with either."""
+    return cast("DecisionSource", env)
+
+
+def oracle_assignment(env: DecisionSource) -> Assignment:
     """The exact optimum of the env's current decision (`--expert oracle`)."""
     from policies.env.decision import StageTable
     from policies.oracle import solve
@@ -56,6 +98,19 @@ EXPERTS: dict[str, Expert | None] = {"none": None, "oracle": oracle_assignment}
 STEPS_PER_TRANSITION = 4
 """Step-buffer capacity per replay slot: an oracle pipeline averages about 3.5 decoding steps
 at N = 9 (one per stage, plus the leader's raw send)."""
+
+
+class EpisodeStats(TypedDict):
+    """`run_episode`'s summary: an `EpisodeLog` without its episode number."""
+
+    steps: int
+    reward: float
+    utility: float
+    epsilon: float
+    update_ms: float
+    critic_loss: float
+    actor_loss: float
+    wall_s: float
 
 
 @dataclass(frozen=True)
@@ -128,9 +183,9 @@ def _train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int,
         if counters["episode"] == 0:
             writer.writeheader()
         for ep in range(counters["episode"], episodes):
-            log = run_episode(env, agents, learner, replay, rng, counters, episode_seed(seed, ep),
-                              EXPERTS[config.expert])
-            log = EpisodeLog(episode=ep, **log)
+            stats = run_episode(env, agents, learner, replay, rng, counters,
+                                episode_seed(seed, ep), EXPERTS[config.expert])
+            log = EpisodeLog(episode=ep, **stats)
             writer.writerow(asdict(log))
             fh.flush()
             logs.append(log)
@@ -143,9 +198,9 @@ def _train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int,
     return logs
 
 
-def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuffer,
+def run_episode(env: TrainingEnv, agents: list[str], learner: MADDPG, replay: ReplayBuffer,
                 rng: np.random.Generator, counters: dict[str, int],
-                env_seed: int, expert: Expert | None = None) -> dict[str, float]:
+                env_seed: int, expert: Expert | None = None) -> EpisodeStats:
     """One episode of Algorithm 2's inner loops; `counters['step']` counts environment steps.
     With an `expert`, every stored transition also carries its joint action in O_t (the agents
     still act on their own policy: the states are the learner's, the labels the expert's)."""
@@ -156,23 +211,24 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
     steps, total_reward, utilities = 0, 0.0, []
     update_s, losses = [], []
     eps = epsilon(cfg, counters["step"])
-    greedy = learner.greedy(obs, env.decision) if learner.pipeline else None
+    greedy = learner.greedy(obs, _deciding(env).decision) if learner.pipeline else None
     while env.agents:
         eps = epsilon(cfg, counters["step"])
         if greedy is None:
             actions = learner.act(obs, eps, rng)
         else:
             actions = learner.explore(greedy, eps, rng)
-        best = None if expert is None else expert(env)
+        best = None if expert is None else expert(_deciding(env))
         label = None if best is None else np.array(best.to_actions(len(agents)))
-        decoding = [] if best is None or not learner.pipeline else _expert_steps(env, best)
+        decoding = ([] if best is None or not learner.pipeline
+                    else _expert_steps(_deciding(env), best))
         observations, rewards, terms, truncs, infos = env.step(
             {a: int(actions[i]) for i, a in enumerate(agents)})
         next_obs = _stack(observations, agents, like=obs)
         reward = np.array([rewards.get(a, 0.0) for a in agents], np.float32)
         terminated = any(terms.get(a, False) for a in agents)
         if greedy is not None:
-            greedy = learner.greedy(next_obs, env.decision) if env.agents else None
+            greedy = learner.greedy(next_obs, _deciding(env).decision) if env.agents else None
         replay.add(obs, actions, reward, next_obs, terminated, label, decoding, greedy)
         obs = next_obs
         steps += 1
@@ -204,7 +260,7 @@ def run_episode(env: Any, agents: list[str], learner: MADDPG, replay: ReplayBuff
     }
 
 
-def _expert_steps(env: Any, best: Assignment) -> list[tuple[np.ndarray, np.ndarray, int, int]]:
+def _expert_steps(env: DecisionSource, best: Assignment) -> list[tuple[np.ndarray, np.ndarray, int, int]]:
     """The expert's decoding steps in the env's current decision, as the step buffer holds them."""
     return [(features, mask, label, step.holder)
             for step, label, features, mask in expert_steps(env.decision, best)]
@@ -224,7 +280,7 @@ class EnvSpec:
     route: tuple[tuple[float, float, float], ...] | None = None
     """Targets (east_m, north_m, task_gb) in the planner's order, or None for random routes."""
 
-    def make(self) -> Any:
+    def make(self) -> SwarmEnv:
         from policies.env import EnvConfig, SwarmEnv
         from policies.system_model import SystemConfig
 
@@ -254,7 +310,7 @@ class TrainJob:
     threads: int = 1
 
 
-def run_job(job: TrainJob, progress: Any = None) -> list[EpisodeLog]:
+def run_job(job: TrainJob, progress: ProgressQueue | None = None) -> list[EpisodeLog]:
     """Run `job`; each finished episode goes to `progress.put((str(out_dir), log))` if given."""
     def report(log: EpisodeLog) -> None:
         if progress is not None:
@@ -270,7 +326,7 @@ def read_log(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
-def _stack(observations: dict[str, np.ndarray], agents: list[str],
+def _stack(observations: Observations, agents: list[str],
            like: np.ndarray | None = None) -> np.ndarray:
     """(N, obs_dim) in agent order; an agent that has left keeps its last observation."""
     rows = []

@@ -44,7 +44,7 @@ MAX_PARSERS = 64
 
 log = logging.getLogger(__name__)
 
-ON_DEMAND = {
+ON_DEMAND: dict[int, telemetry.Builder] = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: telemetry.heartbeat,
     **{msg_id: builder for msg_id, (builder, _) in telemetry.STREAMS.items()},
     PROTOCOL_VERSION_ID: lambda _: protocol_version(),
@@ -276,19 +276,10 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         msg_id = as_index(p[0])
         about_a_message = (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                            mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, mavlink.MAV_CMD_REQUEST_MESSAGE)
-        if command in about_a_message and msg_id is None:
-            return mavlink.MAV_RESULT_DENIED, None
-        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            ok = math.isfinite(p[1]) and self.streams.set_interval_us(msg_id, p[1])
-            return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED), None
-        if command == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
-            reply = mavlink.MAVLink_message_interval_message(
-                msg_id, self.streams.interval_us(msg_id))
-            return mavlink.MAV_RESULT_ACCEPTED, reply
-        if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            reply = self._build(msg_id)
-            result = mavlink.MAV_RESULT_ACCEPTED if reply else mavlink.MAV_RESULT_UNSUPPORTED
-            return result, reply
+        if command in about_a_message:
+            if msg_id is None:
+                return mavlink.MAV_RESULT_DENIED, None
+            return self._about_message(command, msg_id, p[1])
         if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return mavlink.MAV_RESULT_ACCEPTED, self._build(
                 mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
@@ -299,6 +290,20 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
         if command == mavlink.MAV_CMD_PREFLIGHT_STORAGE:
             return self._storage(p[0]), None
         return mavlink.MAV_RESULT_UNSUPPORTED, None
+
+    def _about_message(self, command: int, msg_id: int, interval_us: float
+                       ) -> tuple[int, mavlink.MAVLink_message | None]:
+        """SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL and REQUEST_MESSAGE of `msg_id`."""
+        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            ok = math.isfinite(interval_us) and self.streams.set_interval_us(msg_id, interval_us)
+            return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED), None
+        if command == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            reply = mavlink.MAVLink_message_interval_message(
+                msg_id, self.streams.interval_us(msg_id))
+            return mavlink.MAV_RESULT_ACCEPTED, reply
+        reply = self._build(msg_id)  # MAV_CMD_REQUEST_MESSAGE
+        result = mavlink.MAV_RESULT_ACCEPTED if reply else mavlink.MAV_RESULT_UNSUPPORTED
+        return result, reply
 
     def _build(self, msg_id: int) -> mavlink.MAVLink_message | None:
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
@@ -343,10 +348,11 @@ class MavlinkVehicle(asyncio.DatagramProtocol):
             self.send(self._event_message(event))
 
     def _event_message(self, event: Event) -> mavlink.MAVLink_message:
-        if event.kind == "reached":
-            return mavlink.MAVLink_mission_item_reached_message(int(event.value))  # type: ignore[arg-type]
-        if event.kind == "current":
-            return telemetry.mission_current(self.model, int(event.value))  # type: ignore[arg-type]
+        if event.kind in ("reached", "current"):
+            assert isinstance(event.value, int), event  # the vehicle queues an item's seq
+            if event.kind == "reached":
+                return mavlink.MAVLink_mission_item_reached_message(event.value)
+            return telemetry.mission_current(self.model, event.value)
         if event.kind == "mode":
             return telemetry.heartbeat(self.model)
         if event.kind == "home":  # ArduPilot sends the new home at once

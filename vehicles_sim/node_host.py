@@ -12,11 +12,12 @@ in order, so no two of them race over a vehicle.
 
 from __future__ import annotations
 
+import functools
 import logging
 import queue
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Literal
 
 import zenoh
 
@@ -61,9 +62,13 @@ class _Vehicle:
     index: int
     swarm: Swarm
     session: zenoh.Session
-    token: Any = None
+    token: zenoh.LivelinessToken | None = None
     run: str | None = None
     compute: VehicleCompute | None = None
+
+
+_Event = tuple[Literal["join"], _Vehicle, zenoh.Query] | tuple[Literal["leave"], str]
+"""What the control thread serves: a vehicle's join query, or a run whose controller left."""
 
 
 class NodeHost:
@@ -71,11 +76,11 @@ class NodeHost:
 
     def __init__(self, config: NodeConfig):
         self.config = config
-        self._events: queue.Queue[tuple[Any, ...] | None] = queue.Queue()
+        self._events: queue.Queue[_Event | None] = queue.Queue()
         self._swarms: list[Swarm] = []
         self._vehicles: dict[int, _Vehicle] = {}
-        self._queryables: list[Any] = []
-        self._watches: dict[str, Any] = {}
+        self._queryables: list[zenoh.Queryable[None]] = []
+        self._watches: dict[str, zenoh.Subscriber[None]] = {}
         """Run -> the subscriber that tells when its controller's token goes."""
         self._control = threading.Thread(target=self._serve, name="node-control", daemon=True)
         self.models: dict[str, SplitModel] = {
@@ -109,8 +114,7 @@ class NodeHost:
         for v in self._vehicles.values():  # the join key is served before it is announced
             self._queryables.append(v.session.declare_queryable(
                 nodes.join_key(v.index), LoggedCallback(
-                    lambda query, v=v: self._events.put(("join", v, query)),
-                    nodes.join_key(v.index))))
+                    functools.partial(self._on_join, v), nodes.join_key(v.index))))
             self._announce(v)
 
     def announcement(self, v: _Vehicle) -> nodes.Announcement:
@@ -130,6 +134,9 @@ class NodeHost:
         if v.token is not None:
             v.token.undeclare()
         v.token = v.session.liveliness().declare_token(nodes.announcement_key(self.announcement(v)))
+
+    def _on_join(self, v: _Vehicle, query: zenoh.Query) -> None:
+        self._events.put(("join", v, query))
 
     def _serve(self) -> None:
         while (event := self._events.get()) is not None:

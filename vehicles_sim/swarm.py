@@ -96,6 +96,11 @@ def stored_params(store: Path | None, cfg: SwarmConfig) -> Params:
     return params
 
 
+def _returning(vehicle: MavlinkVehicle) -> Callable[[], MavlinkVehicle]:
+    """The protocol factory `create_datagram_endpoint` wants, for one existing vehicle."""
+    return lambda: vehicle
+
+
 @dataclass(frozen=True)
 class VehicleReport:
     """What a run report needs from one vehicle, read at one instant."""
@@ -238,7 +243,7 @@ class Swarm:
                                      cfg.signing_key, store)
             port = cfg.listen_base_port + i if cfg.listen_base_port else 0
             transport, _ = await loop.create_datagram_endpoint(
-                lambda vehicle=vehicle: vehicle, local_addr=(cfg.bind_host or cfg.host, port))
+                _returning(vehicle), local_addr=(cfg.bind_host or cfg.host, port))
             transports.append(transport)
             self.vehicles.append(vehicle)
 

@@ -60,7 +60,8 @@ class Event:
     """Something the ground station should be told: kind is current/reached/mode/text/home."""
 
     kind: str
-    value: object
+    value: int | str | None
+    """The item's seq (current, reached), the CopterMode (mode), the text, or None (home)."""
 
 
 @dataclass

@@ -155,7 +155,10 @@ class StageTerms:
     -epsilon*beta*time (a completed task pays its AoI, an incomplete one tau_max: Eq. 21)."""
 
 
-def stage_terms(state: DecisionState, u: NDArray, a: NDArray, b: NDArray, v: NDArray) -> StageTerms:
+Index = NDArray[np.intp]
+
+
+def stage_terms(state: DecisionState, u: Index, a: Index, b: Index, v: Index) -> StageTerms:
     """Score stages: UAV u runs blocks (a, b] and sends the cut-b tensor to v.
 
     u, a, b, v are integer arrays that broadcast together: the oracle passes every
@@ -209,11 +212,14 @@ class StageTable:
         u, a, b, v = np.ix_(np.arange(n), np.arange(n_cuts), np.arange(n_cuts), np.arange(n))
         t = stage_terms(state, u, a, b, v)
         shape = (n, n_cuts, n_cuts, n)
-        full = [
-            np.broadcast_to(x, shape)
-            for x in (t.time_s, t.energy_j, t.busy_s, t.memory_bytes, t.feasible)
-        ]
-        return cls(state, StageTerms(*full, np.broadcast_to(t.value, (2, *shape))))
+        return cls(state, StageTerms(
+            np.broadcast_to(t.time_s, shape),
+            np.broadcast_to(t.energy_j, shape),
+            np.broadcast_to(t.busy_s, shape),
+            np.broadcast_to(t.memory_bytes, shape),
+            np.broadcast_to(t.feasible, shape),
+            np.broadcast_to(t.value, (2, *shape)),
+        ))
 
     @property
     def feasible(self) -> NDArray[np.bool_]:
@@ -221,7 +227,8 @@ class StageTable:
 
     def along(self, path: list[tuple[int, int, int, int]]) -> StageTerms:
         """The terms of the stages of `path`, looked up rather than recomputed."""
-        index = tuple(np.array(x, dtype=int) for x in zip(*path, strict=True))
+        index = tuple(np.array(x, dtype=np.intp) for x in zip(*path, strict=True))
+        with_channel: tuple[slice | NDArray[np.intp], ...] = (slice(None), *index)
         t = self.terms
         return StageTerms(
             t.time_s[index],
@@ -229,7 +236,7 @@ class StageTable:
             t.busy_s[index],
             t.memory_bytes[index],
             t.feasible[index],
-            t.value[(slice(None), *index)],
+            t.value[with_channel],
         )
 
     @property
@@ -292,7 +299,7 @@ def path_terms(state: DecisionState, path: list[tuple[int, int, int, int]]) -> S
     return stage_terms(state, u, a, b, v)
 
 
-def _take(terms: StageTerms, index: NDArray) -> StageTerms:
+def _take(terms: StageTerms, index: Index) -> StageTerms:
     return StageTerms(
         terms.time_s[index],
         terms.energy_j[index],
@@ -310,6 +317,12 @@ def path_utility(state: DecisionState, terms: StageTerms, l_completed: int) -> f
     for x in terms.value[int(l_completed == state.n_blocks)]:
         total += float(x)
     return total + terminal_constant(state, l_completed)
+
+
+def _per_uav(us: Index, weights: Array, n: int) -> Array:
+    """Each UAV's sum of `weights` over the stages it runs (float64, as the weights)."""
+    # numpy's stubs type every bincount as intp; with float weights it returns float64.
+    return np.bincount(us, weights=weights, minlength=n)  # type: ignore[return-value]
 
 
 def execute(state: DecisionState, assignment: Assignment) -> Outcome:
@@ -344,9 +357,9 @@ def execute(state: DecisionState, assignment: Assignment) -> Outcome:
     w = state.weights
     n = state.n_uavs
     us = np.array([st[0] for st in path], dtype=int)
-    energy = np.bincount(us, weights=terms.energy_j, minlength=n)
-    busy = np.bincount(us, weights=terms.busy_s, minlength=n)
-    memory = np.bincount(us, weights=terms.memory_bytes, minlength=n)
+    energy = _per_uav(us, terms.energy_j, n)
+    busy = _per_uav(us, terms.busy_s, n)
+    memory = _per_uav(us, terms.memory_bytes, n)
     aoi_s = float(np.sum(terms.time_s))
     l_completed = executed.l_completed
     completed = l_completed == state.n_blocks

@@ -64,8 +64,8 @@ class SwarmEnv(ParallelEnv):
         return self.swarm.decision
 
     def reset(
-        self, seed: int | None = None, options: dict | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         route = self.route if self.route is not None else random_route(self._rng, self.config)
@@ -86,7 +86,9 @@ class SwarmEnv(ParallelEnv):
         """What `assignment` would achieve in the current decision (the state is unchanged)."""
         return execute(self.decision, assignment)
 
-    def step(self, actions: Mapping[str, int]) -> tuple[dict, dict, dict, dict, dict]:
+    def step(self, actions: Mapping[str, int]) -> tuple[
+            dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
+            dict[str, dict[str, Any]]]:
         swarm = self.swarm
         if swarm is None or not self.agents:
             raise RuntimeError("call reset() before step()")
@@ -128,7 +130,7 @@ class SwarmEnv(ParallelEnv):
         rows = observe(self.swarm, l_completed)
         return {a: rows[i] for i, a in enumerate(self.agents)}
 
-    def render(self) -> Any:
+    def render(self) -> None:
         return None
 
     def close(self) -> None:

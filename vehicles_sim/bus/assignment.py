@@ -9,14 +9,26 @@ split_points[-1] taken as 0), i.e. the Python slice `blocks[a:b]`.
 from __future__ import annotations
 
 import json
-from typing import Literal
+from typing import Final, Literal, TypedDict, Unpack
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from policies.env.assignment import Assignment
 from vehicles_sim.bus.codec import CodecError
 
-VERSION = 1
+VERSION: Final = 1
+
+
+class AssignmentFields(TypedDict, total=False):
+    """`AssignmentMsg`'s fields besides the pipeline, for `AssignmentMsg.of`."""
+
+    v: Literal[1]
+    run: str
+    task: str
+    model: str
+    deadline_s: float
+    issued_at: float
+    policy_version: int
 
 
 class AssignmentMsg(BaseModel):
@@ -50,7 +62,7 @@ class AssignmentMsg(BaseModel):
         return Assignment(self.uavs, self.split_points)
 
     @classmethod
-    def of(cls, decision: Assignment, **fields: object) -> AssignmentMsg:
+    def of(cls, decision: Assignment, **fields: Unpack[AssignmentFields]) -> AssignmentMsg:
         return cls(uavs=decision.uavs, split_points=decision.split_points, **fields)
 
     def stage_of(self, uav: int) -> int:

@@ -18,13 +18,13 @@ from __future__ import annotations
 import base64
 import binascii
 import json
-from typing import Any, Literal, TypeVar
+from typing import Any, Final, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from vehicles_sim.bus import keys
 
-VERSION = 1
+VERSION: Final = 1
 NODES = f"{keys.ROOT}/@nodes"
 MAX_VEHICLE = 249
 """Vehicle i is MAVLink sysid i + 1, and sysids stop at 250 (`vehicles_sim.swarm.MAX_SYSID`)."""

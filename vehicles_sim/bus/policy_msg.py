@@ -269,9 +269,9 @@ def decode_ack(data: bytes) -> PolicyAck:
                          f"{raw!r}")
     if not isinstance(raw["digest"], str) or len(raw["digest"]) > 64:
         raise ValueError(f"policy ack digest must be a short string: {raw!r}")
-    ints = [raw[k] for k in ("vehicle", "running", "pushed")]
+    vehicle, running, pushed = ints = [raw[k] for k in ("vehicle", "running", "pushed")]
     if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in ints):
         raise ValueError(f"policy ack ids and versions must be integers >= 0: {raw!r}")
     if raw["reason"] is not None and not isinstance(raw["reason"], str):
         raise ValueError(f"policy ack reason must be a string or null: {raw!r}")
-    return PolicyAck(*ints, reason=raw["reason"], digest=raw["digest"])
+    return PolicyAck(vehicle, running, pushed, reason=raw["reason"], digest=raw["digest"])

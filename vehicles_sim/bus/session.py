@@ -11,7 +11,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, Generic, TypedDict, TypeVar
 
 import zenoh
 
@@ -20,13 +20,24 @@ from vehicles_sim.bus.keys import QOS, Kind
 
 log = logging.getLogger(__name__)
 
+T = TypeVar("T")
+
 
 def open_session(config: dict[str, Any]) -> zenoh.Session:
     """Open a session from one of `config.py`'s dicts."""
     return zenoh.open(to_zenoh(config))
 
 
-def qos_options(kind: Kind) -> dict[str, Any]:
+class QosOptions(TypedDict):
+    """`declare_publisher`'s QoS keyword arguments."""
+
+    reliability: zenoh.Reliability
+    priority: zenoh.Priority
+    congestion_control: zenoh.CongestionControl
+    express: bool
+
+
+def qos_options(kind: Kind) -> QosOptions:
     """`declare_publisher` keyword arguments for a kind of key (the table in keys.py)."""
     qos = QOS[kind]
     return {
@@ -53,23 +64,24 @@ def wait_matched(publishers: Iterable[zenoh.Publisher], timeout_s: float,
     """
     pending = list(publishers)
     deadline = time.monotonic() + timeout_s
-    while not all(p.matching_status.matching for p in pending):
+    # The stub types matching_status as a bool; zenoh 1.10 returns a MatchingStatus.
+    while not all(p.matching_status.matching for p in pending):  # type: ignore[attr-defined]
         if time.monotonic() >= deadline:
             return False
         time.sleep(poll_s)
     return True
 
 
-class LoggedCallback:
+class LoggedCallback(Generic[T]):
     """Wraps a zenoh callback: exceptions are logged with a traceback and counted."""
 
-    def __init__(self, callback: Callable[[Any], None], what: str):
+    def __init__(self, callback: Callable[[T], None], what: str):
         self._callback = callback
         self._what = what
         self._lock = threading.Lock()
         self.failures = 0
 
-    def __call__(self, item: Any) -> None:
+    def __call__(self, item: T) -> None:
         try:
             self._callback(item)
         except Exception:
@@ -80,6 +92,6 @@ class LoggedCallback:
 
 def declare_subscriber(
     session: zenoh.Session, key: str, callback: Callable[[zenoh.Sample], None]
-) -> zenoh.Subscriber:
+) -> zenoh.Subscriber[None]:
     """A subscriber whose callback's exceptions are logged, not swallowed."""
     return session.declare_subscriber(key, LoggedCallback(callback, key))

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import struct
 from pathlib import Path
-from typing import Any
 
 from safetensors.torch import load, load_file, save
 
@@ -23,7 +22,7 @@ from policies.checkpoint import (
     resolve_policy_dir,
 )
 from policies.maddpg import ActorPolicy
-from policies.policy import Policy
+from policies.policy import AgentDecisionSource, Policy
 from policies.set_actor import KIND as SET_KIND
 from policies.set_actor import (
     SET_SHAPES,
@@ -66,7 +65,7 @@ def _metadata(data: bytes) -> dict[str, str]:
 
 
 def policy_from_weights(data: bytes, architecture: str | None = None, *,
-                        env: Any = None) -> Policy:
+                        env: AgentDecisionSource | None = None) -> Policy:
     """Rebuild the actor a checkpoint described and load its weights (verified bytes only).
 
     `architecture` is what the signed message declared: weights that describe another
@@ -86,6 +85,6 @@ def policy_from_weights(data: bytes, architecture: str | None = None, *,
     if architecture is not None and meta.config.actor != architecture:
         raise ValueError(f"the message declares a {architecture!r} actor, its weights "
                          f"describe a {meta.config.actor!r} one")
-    actor = build_actor(meta)
-    actor.load_state_dict(load(data))
-    return ActorPolicy(actor, meta.agents, meta.config.decoder, env)
+    network = build_actor(meta)
+    network.load_state_dict(load(data))
+    return ActorPolicy(network, meta.agents, meta.config.decoder, env)

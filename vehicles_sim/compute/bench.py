@@ -57,7 +57,8 @@ same process and turned their wake-ups into seconds-long tails."""
 def even_cuts(n_stages: int) -> tuple[int, ...]:
     """Stage ends that give each of `n_stages` stages about the same FLOPs."""
     flops = [b.flops for b in load_profile(MODEL, SIZE).blocks]
-    total, cum, cuts = sum(flops), 0.0, []
+    total, cum = sum(flops), 0.0
+    cuts: list[int] = []
     for j, f in enumerate(flops[:-1], start=1):
         cum += f
         if len(cuts) < n_stages - 1 and cum >= total * (len(cuts) + 1) / n_stages:

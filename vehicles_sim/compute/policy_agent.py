@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from typing import Any, get_args
+from typing import Generic, TypeVar, get_args
 
 import zenoh
 
@@ -56,12 +56,16 @@ def status_pattern(run: str) -> str:
     return f"{keys.policy(run)}/status/*"
 
 
-class PolicyAgent:
-    """Serves pushes and status queries for one vehicle's `slot`."""
+P = TypeVar("P")
 
-    def __init__(self, session: zenoh.Session, run: str, vehicle: int, slot: PolicySlot[Any],
+
+class PolicyAgent(Generic[P]):
+    """Serves pushes and status queries for one vehicle's `slot`; `build` makes the slot's
+    policy from verified weights and the architecture the message declares."""
+
+    def __init__(self, session: zenoh.Session, run: str, vehicle: int, slot: PolicySlot[P],
                  key: bytes | None, obs_shape: tuple[int, ...], act_shape: tuple[int, ...],
-                 build: Callable[[bytes, str], Any]):
+                 build: Callable[[bytes, str], P]):
         self.run, self.vehicle, self.slot = run, vehicle, slot
         self._key, self._shapes, self._build = key, (obs_shape, act_shape), build
         self._lock = threading.Lock()

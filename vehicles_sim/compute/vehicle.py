@@ -13,6 +13,7 @@ from functools import cached_property
 import zenoh
 
 from policies.models import SplitModel, build_model
+from policies.policy import Policy
 from vehicles_sim.bus.liveliness import declare_alive
 from vehicles_sim.bus.policy_msg import PolicySlot
 from vehicles_sim.compute.actor_weights import policy_from_weights
@@ -62,7 +63,7 @@ class VehicleCompute:
     def __init__(self, session: zenoh.Session, spec: DnnSpec, vehicle: int,
                  models: Mapping[str, SplitModel], key: bytes | None,
                  policy_agent: bool = True):
-        self.slot: PolicySlot = PolicySlot(BUILTIN_VERSION, None)
+        self.slot: PolicySlot[Policy | None] = PolicySlot(BUILTIN_VERSION, None)
         self.node = ComputeNode(session, spec.run, vehicle, models)
         self.agent = (PolicyAgent(session, spec.run, vehicle, self.slot, key, *spec.shapes,
                                   build=policy_from_weights) if policy_agent else None)
