@@ -7,7 +7,7 @@ baseline is the exception: it needs nothing but the action spaces and a seed.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -16,6 +16,7 @@ from policies.env.decision import StageTable, execute
 from policies.env.swarm_env import SwarmEnv
 from policies.oracle import greedy, solve
 from policies.pipeline import decode_without_weights
+from policies.policy import Policy
 from policies.search import DEFAULT_BUDGET_S, beam_search
 from policies.set_actor import PRIOR_COLUMN, decode_tokens
 
@@ -104,7 +105,7 @@ class RandomPolicy:
         return {a: int(self.rng.integers(self.env.action_dims[a])) for a in observations}
 
 
-BASELINES = {
+BASELINES: dict[str, Callable[[SwarmEnv], Policy]] = {
     "oracle": OraclePolicy,
     "greedy": GreedyPolicy,
     "best-single": BestSinglePolicy,

@@ -260,7 +260,8 @@ def run_episode(env: TrainingEnv, agents: list[str], learner: MADDPG, replay: Re
     }
 
 
-def _expert_steps(env: DecisionSource, best: Assignment) -> list[tuple[np.ndarray, np.ndarray, int, int]]:
+def _expert_steps(env: DecisionSource, best: Assignment
+                  ) -> list[tuple[np.ndarray, np.ndarray, int, int]]:
     """The expert's decoding steps in the env's current decision, as the step buffer holds them."""
     return [(features, mask, label, step.holder)
             for step, label, features, mask in expert_steps(env.decision, best)]

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 
-def replace_atomically(path: Path, write: Callable[[Path], None]) -> None:
+def replace_atomically(path: Path, write: Callable[[Path], object]) -> None:
     """`write` the file at a temporary name in `path`'s directory, then rename it to `path`
     (atomic on one filesystem); on any failure the temporary file goes and `path` stays.
     The temporary name keeps the suffix: matplotlib picks the format from it."""

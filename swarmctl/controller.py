@@ -18,10 +18,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Callable, Coroutine, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -34,6 +34,9 @@ from swarmctl.route import Route
 from swarmctl.tlog import TlogWriter
 from swarmctl.transport import CommandLink, GroundListener, LinkError, Transport
 from swarmctl.vehicle_missions import UploadPlan
+
+if TYPE_CHECKING:
+    from swarmctl.dnn_stage import DnnSummary
 
 Status = Literal["completed", "failsafe", "incomplete", "no_answer", "refused", "lost",
                  "timeout", "interrupted", "preflight"]
@@ -59,7 +62,7 @@ class TargetReached:
     """Last known position of every vehicle in the mission's east/north/up frame."""
 
 
-TargetHook = Callable[[TargetReached], Awaitable[None]]
+TargetHook = Callable[[TargetReached], Coroutine[Any, Any, None]]
 
 
 @dataclass(frozen=True)
@@ -116,7 +119,7 @@ class FlightRecord:
     compared on the leader's clock."""
     wall_s: float = 0.0
     interrupted: bool = False
-    dnn: dict[str, Any] | None = None
+    dnn: DnnSummary | None = None
     """The DNN stage's summary (`swarmctl.dnn_stage`), when a run had one."""
     preflight: dict[int, list[str]] | None = None
     """What the preflight found wrong, by sysid (None: no preflight ran)."""
@@ -188,8 +191,8 @@ class Controller:
             if self._tasks:
                 await asyncio.gather(*self._tasks, return_exceptions=True)
             self.record.signed = cfg.signing_key is not None
-            self.record.signing_dropped = ((monitor.dropped if monitor else 0)
-                                           + (link.dropped() if link else 0))
+            self.record.signing_dropped = ((monitor.dropped if monitor is not None else 0)
+                                           + (link.dropped() if link is not None else 0))
             if link is not None:
                 link.close()
             if monitor is not None:

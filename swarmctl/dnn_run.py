@@ -18,7 +18,7 @@ import secrets
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmctl.dnn_stage import DnnStage, Notify
 from swarmctl.dnn_tasks import TaskStream
@@ -26,6 +26,14 @@ from swarmctl.errors import UserError
 from swarmctl.mission import Mission
 from swarmctl.nodes import NodesRequest
 from swarmctl.route import Route
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from policies.env.swarm_env import SwarmEnv
+    from policies.policy import Policy
+    from swarmctl.nodes import JoinedNodes
+    from vehicles_sim.bus.auth import BusCredentials
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
@@ -70,7 +78,7 @@ def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:
 
 @dataclass(frozen=True)
 class PolicyChoice:
-    policy: Any
+    policy: Policy
     name: str
     not_learned: str | None = None
     """Why the run decides without a learned policy; None when it uses one."""
@@ -85,7 +93,7 @@ def _fixed_size_shipped() -> list[str]:
                   if not is_set_policy(p.parent))
 
 
-def make_policy(name: str, env: Any) -> PolicyChoice:
+def make_policy(name: str, env: SwarmEnv) -> PolicyChoice:
     """A baseline by name (it reads the env's exact state), `auto`, or a checkpoint, refused
     with a clear message when it was trained for another swarm."""
     from policies.baselines import BASELINES
@@ -140,7 +148,7 @@ def shipped_swarms() -> str:
     return "shipped: " + ", ".join(f"N={n} {m}@{s}" for n, m, s in swarms)
 
 
-def open_bus(config: dict[str, Any], endpoint: str) -> Any:
+def open_bus(config: dict[str, Any], endpoint: str) -> zenoh.Session:
     """The run's zenoh session; a UserError when the router cannot be reached or refuses."""
     import zenoh
 
@@ -178,9 +186,9 @@ class DnnRun:
         self.hub = ""
         self.not_learned: str | None = None
         """Why the run decides without a learned policy, once entered (None: it uses one)."""
-        self.credentials: Any = None
+        self.credentials: BusCredentials | None = None
         """The run's `BusCredentials` (None: a router run without them, unauthenticated)."""
-        self.nodes: Any = None
+        self.nodes: JoinedNodes | None = None
         """The `swarmctl node` vehicles flown (`swarmctl.nodes.JoinedNodes`), with --nodes."""
 
     def __enter__(self) -> DnnRun:

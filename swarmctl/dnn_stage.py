@@ -25,13 +25,14 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Literal, TypedDict
 
 import torch
 import zenoh
 
 from policies.env import Assignment, Outcome
 from policies.env.assignment import LEADER
+from policies.policy import Policy
 from swarmctl.controller import TargetReached
 from swarmctl.dnn_tasks import Task, TaskStream
 from vehicles_sim.bus import keys
@@ -86,6 +87,64 @@ class VehicleEvent:
     """time.time() when the leader noticed it."""
 
 
+class Pipeline(TypedDict):
+    uavs: list[int]
+    split_points: list[int]
+
+
+class TaskRow(TypedDict):
+    """One task of the report's `dnn.per_task`."""
+
+    task: str
+    target: str
+    policy_version: int
+    plan: Pipeline
+    ran: Pipeline
+    reassigned: int
+    status: Literal["lost", "completed", "pending"]
+    deadline_model_s: float
+    aoi_model_s: float
+    completed_model: bool
+    energy_model_j: float
+    utility_model: float
+    latency_wall_s: float | None
+
+
+class LostTask(TypedDict):
+    task: str
+    reason: str | None
+
+
+class VehicleEventRow(TypedDict):
+    vehicle: int
+    event: str
+    at: float
+
+
+class DnnSummary(TypedDict):
+    """The report's `dnn` object (docs/dnn-stage.md says what each field measures)."""
+
+    run: str
+    model: str
+    policy: str
+    learned_policy: bool
+    not_learned_reason: str | None
+    tasks: int
+    completed: int
+    reassigned: int
+    lost: int
+    lost_tasks: list[LostTask]
+    rejected_results: int
+    aoi_model_mean_s: float | None
+    completion_model: float | None
+    energy_model_j: float
+    utility_model_mean: float | None
+    latency_wall_mean_s: float | None
+    policy_versions: dict[str, int]
+    vehicle_events: list[VehicleEventRow]
+    per_task: list[TaskRow]
+
+
 @dataclass
 class DnnStage:
     """Decides, dispatches and accounts for the DNN tasks of one run."""
@@ -93,7 +152,7 @@ class DnnStage:
     session: zenoh.Session
     spec: DnnSpec
     stream: TaskStream
-    slot: PolicySlot[Any]
+    slot: PolicySlot[Policy]
     tasks_per_target: int = 2
     task_timeout_s: float = 60.0
     policy_name: str = "greedy"
@@ -142,9 +201,9 @@ class DnnStage:
     async def on_target(self, event: TargetReached) -> None:
         """The controller's hook: run the tasks of the data collected at `event`'s target."""
         self._loop = asyncio.get_running_loop()
-        runs = [self._dispatch(task) for task in
-                self.stream.at_target(event.target_id, self.tasks_per_target)]
-        runs = [r for r in runs if r is not None]
+        dispatched = [self._dispatch(task) for task in
+                      self.stream.at_target(event.target_id, self.tasks_per_target)]
+        runs = [r for r in dispatched if r is not None]
         if runs:
             await asyncio.wait([r.done for r in runs], timeout=self.task_timeout_s)
         for run in runs:
@@ -259,7 +318,7 @@ class DnnStage:
         else:
             self._send(run)
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> DnnSummary:
         """The report's `dnn` object."""
         done = [r for r in self.runs if r.lost_reason is None and r.latency_wall_s is not None]
         lost = [r for r in self.runs if r.lost_reason is not None]
@@ -312,7 +371,7 @@ def _mean(values: Iterable[float | None]) -> float | None:
     return round(statistics.fmean(xs), 6) if xs else None
 
 
-def _row(run: TaskRun) -> dict[str, Any]:
+def _row(run: TaskRun) -> TaskRow:
     o = run.outcome
     return {
         "task": run.name,

@@ -13,7 +13,6 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from swarmctl.controller import Controller, ControllerConfig, FlightRecord, Notify, TargetHook
 from swarmctl.errors import UserError
@@ -21,7 +20,7 @@ from swarmctl.flight_energy import flight_energy
 from swarmctl.mission import Mission
 from swarmctl.mission_builder import build_missions, hold_time_s
 from swarmctl.preflight import Expected
-from swarmctl.report import build_report
+from swarmctl.report import Report, build_report
 from swarmctl.route import Route
 from swarmctl.vehicle_missions import upload_plans
 from vehicles_sim import ports
@@ -128,7 +127,7 @@ async def execute(mission: Mission, route: Route, opts: RunOptions,
             swarm.stop()
 
 
-def write_outputs(out: Path, record: FlightRecord, speedup: float) -> dict[str, Any]:
+def write_outputs(out: Path, record: FlightRecord, speedup: float) -> Report:
     """report.json and flight.png into `out` (the tlog was written during the flight)."""
     from swarmctl.atomic import replace_atomically
     from swarmctl.flight_plot import write_flight_png

@@ -20,6 +20,7 @@ each vehicle through a `signing_relay.SigningRelay`.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import socket
 import time
@@ -193,7 +194,7 @@ class SwarmLink:
 
         param = ParamAsync(self._system(sysid))
         try:
-            return {name: await _retry(sysid, lambda n=name: param.get_param_float(n),
+            return {name: await _retry(sysid, functools.partial(param.get_param_float, name),
                                        ParamError) for name in names}
         except ParamError as exc:
             log.warning("vehicle %d: parameters %s not read (%s)", sysid, names,

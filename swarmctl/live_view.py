@@ -21,7 +21,7 @@ def vehicle_table(record: FlightRecord) -> Table:
         state = record.states[plan.sysid]
         outcome = record.outcomes.get(plan.sysid)
         target = plan.target_at(state.current_seq) or ""
-        status = outcome.status if outcome else ("flying" if state.started else "waiting")
+        status: str = outcome.status if outcome else ("flying" if state.started else "waiting")
         if outcome and outcome.reason:
             status += f": {outcome.reason}"
         table.add_row(

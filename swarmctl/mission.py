@@ -9,8 +9,9 @@ from __future__ import annotations
 import json
 import math
 import stat
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import (
@@ -21,6 +22,7 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic_core import ErrorDetails
 
 from swarmctl.errors import MissionFileError
 from swarmctl.geo import geodetic_to_enu
@@ -316,7 +318,7 @@ def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
         raise MissionFileError(name, _message(err), field=field, line=_line_of(node, loc)) from None
 
 
-def _dotted(loc: tuple[Any, ...]) -> str:
+def _dotted(loc: tuple[int | str, ...]) -> str:
     out = ""
     for part in loc:
         if isinstance(part, int):
@@ -326,7 +328,7 @@ def _dotted(loc: tuple[Any, ...]) -> str:
     return out
 
 
-def _message(err: dict[str, Any]) -> str:
+def _message(err: ErrorDetails) -> str:
     msg = str(err["msg"])
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
@@ -340,7 +342,7 @@ def _message(err: dict[str, Any]) -> str:
     return msg
 
 
-def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
+def _line_of(node: yaml.Node | None, loc: tuple[int | str, ...]) -> int | None:
     """1-based line of the deepest YAML node along `loc` (the field, or its parent if missing)."""
     if node is None:
         return None
@@ -362,7 +364,7 @@ def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
     return line
 
 
-def _flow(values: dict[str, Any]) -> str:
+def _flow(values: Mapping[str, object]) -> str:
     parts = []
     for key, value in values.items():
         text = json.dumps(value) if isinstance(value, str) else repr(value)

@@ -17,7 +17,7 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from swarmctl.errors import UserError
 from vehicles_sim.bus import keys
@@ -34,6 +34,11 @@ from vehicles_sim.bus.nodes import (
     join_key,
     model_tag,
 )
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from swarmctl.mission import Mission
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +95,7 @@ def problems(vehicles: int, found: dict[int, list[Announcement]], speedup: float
     return out
 
 
-def announced(session: Any) -> dict[int, list[Announcement]]:
+def announced(session: zenoh.Session) -> dict[int, list[Announcement]]:
     """Every announcement on the bus now, by vehicle id (a malformed one is logged, skipped)."""
     found: dict[int, list[Announcement]] = {}
     for reply in session.liveliness().get(announcements_pattern(), timeout=5.0):
@@ -105,7 +110,7 @@ def announced(session: Any) -> dict[int, list[Announcement]]:
     return found
 
 
-def refuse_if_announced(session: Any, vehicles: Iterable[int]) -> None:
+def refuse_if_announced(session: zenoh.Session, vehicles: Iterable[int]) -> None:
     """A run that builds its own compute nodes must not run beside `swarmctl node` vehicles
     of the same ids: each stage would run twice, and latency more than quadrupled."""
     found = announced(session)
@@ -116,7 +121,7 @@ def refuse_if_announced(session: Any, vehicles: Iterable[int]) -> None:
                         "twice)")
 
 
-def discover(session: Any, vehicles: int, request: NodesRequest,
+def discover(session: zenoh.Session, vehicles: int, request: NodesRequest,
              dnn: DnnJoin | None) -> dict[int, Announcement]:
     """Wait for vehicles 0..N-1 to be announced; a UserError names the missing or unfit."""
     deadline = time.monotonic() + request.timeout_s
@@ -137,12 +142,12 @@ def discover(session: Any, vehicles: int, request: NodesRequest,
 class JoinedNodes:
     """Context manager: the mission's vehicles found and joined to `run`, left on exit."""
 
-    def __init__(self, session: Any, run: str, vehicles: int, request: NodesRequest,
+    def __init__(self, session: zenoh.Session, run: str, vehicles: int, request: NodesRequest,
                  dnn: DnnJoin | None):
         self.session, self.run, self.vehicles = session, run, vehicles
         self.request, self.dnn = request, dnn
         self.found: dict[int, Announcement] = {}
-        self._token: Any = None
+        self._token: zenoh.LivelinessToken | None = None
 
     def __enter__(self) -> JoinedNodes:
         self.found = discover(self.session, self.vehicles, self.request, self.dnn)
@@ -163,7 +168,7 @@ class JoinedNodes:
             for i in range(self.vehicles)}
         errors = []
         for i, replies in pending.items():
-            why = f"vehicle {i} did not answer within {JOIN_TIMEOUT_S:g} s"
+            why: str | None = f"vehicle {i} did not answer within {JOIN_TIMEOUT_S:g} s"
             for reply in replies:
                 if reply.ok is None:
                     continue
@@ -185,7 +190,9 @@ class JoinedNodes:
                 f"{a.policy_version}" for i, a in sorted(self.found.items())]
 
     def __exit__(self, *exc: object) -> None:
-        self._token.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
 
 
 def _ids(ids: Iterable[int]) -> str:
@@ -198,7 +205,7 @@ def _which(ids: list[int]) -> str:
 
 
 @contextlib.contextmanager
-def nodes_without_dnn(mission: Any, connect: str, credentials: Path | None,
+def nodes_without_dnn(mission: Mission, connect: str, credentials: Path | None,
                       request: NodesRequest) -> Iterator[JoinedNodes]:
     """`--nodes` for a run with no DNN tasks: a session of its own, only to find and join
     the vehicles (they learn where to send MAVLink from the join)."""

@@ -7,9 +7,9 @@ leader reached every target; anything less is a failure a script must see.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal, TypedDict
 
 Result = Literal["success", "mission_failed", "preflight_refused", "interrupted"]
 
@@ -25,6 +25,28 @@ HELD = "held on the ground: another vehicle failed preflight"
 """The reason of a vehicle that passed preflight but was held with the rest."""
 
 
+class VehicleStatus(TypedDict):
+    """What the outcome reads of a report's `vehicles` row."""
+
+    status: str
+    reason: str | None
+
+
+class TargetReach(TypedDict):
+    """What the outcome reads of a report's `targets` row."""
+
+    id: str
+    reached_s: float | None
+
+
+class OutcomeDict(TypedDict):
+    """`RunOutcome` in report.json."""
+
+    result: Result
+    exit_code: int
+    reasons: list[str]
+
+
 @dataclass(frozen=True)
 class RunOutcome:
     result: Result
@@ -35,12 +57,12 @@ class RunOutcome:
     def exit_code(self) -> int:
         return EXIT_CODES[self.result]
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> OutcomeDict:
         return {"result": self.result, "exit_code": self.exit_code,
                 "reasons": list(self.reasons)}
 
 
-def outcome(vehicles: Mapping[str, Mapping[str, Any]], targets: list[Mapping[str, Any]],
+def outcome(vehicles: Mapping[str, VehicleStatus], targets: Sequence[TargetReach],
             interrupted: bool) -> RunOutcome:
     """From the report's `vehicles` (status, reason) and `targets` (reached_s) rows."""
     failed = {sysid: row for sysid, row in vehicles.items() if row["status"] != "completed"}
@@ -58,7 +80,7 @@ def outcome(vehicles: Mapping[str, Mapping[str, Any]], targets: list[Mapping[str
     return RunOutcome("mission_failed" if lines else "success", lines)
 
 
-def _lines(rows: Mapping[str, Mapping[str, Any]]) -> tuple[str, ...]:
+def _lines(rows: Mapping[str, VehicleStatus]) -> tuple[str, ...]:
     return tuple(f"vehicle {sysid}: {row['status']}"
                  + (f" ({row['reason']})" if row.get("reason") else "")
                  for sysid, row in rows.items())

@@ -10,7 +10,7 @@ parameters, and this module says, per vehicle, what is wrong, in words a user ca
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Set
 from dataclasses import dataclass
 
 from swarmctl.flight_state import GROUND_M, VehicleState
@@ -50,7 +50,7 @@ class Expected:
 
 
 def problems(expected: Expected, states: Mapping[int, VehicleState], answered: set[int],
-             batteries: Mapping[int, Battery | None], strangers: set[int] = frozenset()
+             batteries: Mapping[int, Battery | None], strangers: Set[int] = frozenset()
              ) -> dict[int, list[str]]:
     """sysid -> why it may not fly (empty when none is wrong). `answered`: the sysids found
     as autopilots; `strangers`: autopilots heard that the mission does not fly."""

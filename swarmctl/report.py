@@ -13,13 +13,78 @@ frames it dropped for want of a good signature.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 from swarmctl.controller import FlightRecord
 from swarmctl.mission_builder import hold_time_s
-from swarmctl.outcome import outcome
+from swarmctl.outcome import OutcomeDict, TargetReach, VehicleStatus, outcome
+
+if TYPE_CHECKING:
+    from swarmctl.dnn_stage import DnnSummary
 
 SCHEMA = 1
+
+
+class VehicleRow(VehicleStatus):
+    """One vehicle of report.json's `vehicles`."""
+
+    role: str
+    items_uploaded: int
+    items_reached: int
+    items_to_reach: int
+    reached_inferred: int
+    distance_m: float
+    energy_j: float | None
+    battery_end_pct: float | None
+    failsafe: str | None
+    flight_time_s: float | None
+    upload_s: float | None
+    formation_offset_m: list[float]
+
+
+class TargetRow(TargetReach):
+    """One target of report.json's `targets`."""
+
+    task_gb: float
+    hold_s: float
+
+
+class Signing(TypedDict):
+    signed: bool
+    dropped: int
+
+
+class Preflight(TypedDict):
+    passed: bool
+    forced: bool
+    problems: dict[str, list[str]]
+
+
+class _DnnPart(TypedDict, total=False):
+    dnn: DnnSummary
+
+
+class Report(TypedDict):
+    """report.json (the module docstring says what each field measures)."""
+
+    schema: int
+    mission: str
+    speedup: float | None
+    interrupted: bool
+    route: list[str]
+    planned_distance_m: float
+    flown_distance_m: float
+    flown_over_planned: float | None
+    duration_s: float | None
+    wall_s: float
+    upload_s: float
+    signing: Signing
+    vehicles: dict[str, VehicleRow]
+    targets: list[TargetRow]
+    dnn: NotRequired[DnnSummary]
+    """The DNN stage's summary (docs/dnn-stage.md), when the run had one."""
+    preflight: Preflight | None
+    outcome: OutcomeDict
 
 
 def _rel(sim_s: float | None, start: float | None) -> float | None:
@@ -28,7 +93,7 @@ def _rel(sim_s: float | None, start: float | None) -> float | None:
     return round(sim_s - start, 3)
 
 
-def vehicle_row(record: FlightRecord, sysid: int) -> dict[str, Any]:
+def vehicle_row(record: FlightRecord, sysid: int) -> VehicleRow:
     plan = next(p for p in record.plans if p.sysid == sysid)
     state = record.states[sysid]
     outcome = record.outcomes.get(sysid)
@@ -53,7 +118,7 @@ def vehicle_row(record: FlightRecord, sysid: int) -> dict[str, Any]:
     }
 
 
-def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str, Any]:
+def build_report(record: FlightRecord, speedup: float | None = None) -> Report:
     """The report document; `speedup` is recorded when the controller set it."""
     start = record.start_sim_s
     stops = {s.id: s for s in record.route.stops}
@@ -62,7 +127,15 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
     ends = [s.landed_s + record.clock_offsets_s.get(sysid, 0.0)
             for sysid, s in record.states.items() if s.landed_s is not None]
     planned = record.route.distance_m
-    doc = {
+    vehicles = {str(p.sysid): vehicle_row(record, p.sysid) for p in record.plans}
+    targets: list[TargetRow] = [
+        {"id": stop.id, "task_gb": stop.task_gb,
+         "reached_s": _rel(reached[stop.id].sim_s, start) if stop.id in reached else None,
+         "hold_s": hold_time_s(stop.hover_s)}
+        for stop in stops.values()
+    ]
+    dnn: _DnnPart = {} if record.dnn is None else {"dnn": record.dnn}
+    return {
         "schema": SCHEMA,
         "mission": record.mission.name,
         "speedup": speedup,
@@ -75,18 +148,11 @@ def build_report(record: FlightRecord, speedup: float | None = None) -> dict[str
         "wall_s": round(record.wall_s, 3),
         "upload_s": round(record.upload_wall_s, 6),
         "signing": {"signed": record.signed, "dropped": record.signing_dropped},
-        "vehicles": {str(p.sysid): vehicle_row(record, p.sysid) for p in record.plans},
-        "targets": [
-            {"id": stop.id, "task_gb": stop.task_gb,
-             "reached_s": _rel(reached[stop.id].sim_s, start) if stop.id in reached else None,
-             "hold_s": hold_time_s(stop.hover_s)}
-            for stop in stops.values()
-        ],
+        "vehicles": vehicles,
+        "targets": targets,
+        **dnn,
+        "preflight": None if record.preflight is None else {
+            "passed": not record.preflight, "forced": record.forced,
+            "problems": {str(s): why for s, why in sorted(record.preflight.items())}},
+        "outcome": outcome(vehicles, targets, record.interrupted).to_dict(),
     }
-    if record.dnn is not None:
-        doc["dnn"] = record.dnn
-    doc["preflight"] = None if record.preflight is None else {
-        "passed": not record.preflight, "forced": record.forced,
-        "problems": {str(s): why for s, why in sorted(record.preflight.items())}}
-    doc["outcome"] = outcome(doc["vehicles"], doc["targets"], record.interrupted).to_dict()
-    return doc

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import json
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import click
 import numpy as np
@@ -13,6 +15,10 @@ from rich.table import Table
 
 from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    from policies.evaluate import PolicyFactory, Scores, Summary
+    from policies.train import EnvSpec
 
 ANY_SWARM = ("gdm-set", "mlp-set", "gdm-set-rl", "mlp-set-rl")
 LEARNED = ("gdm-maddpg", "gdm-maddpg-rl", "maddpg", "maddpg-pp", *ANY_SWARM)
@@ -37,7 +43,22 @@ def policy_dirs(name: str | Path) -> list[Path]:
     return seeds
 
 
-def learned_factory(directory: Path) -> Any:
+class EvalReport(TypedDict):
+    """eval.json."""
+
+    states: int
+    seed: int
+    n_uavs: int
+    model: str
+    routes: str
+    reference: str
+    search_budget_ms: float | None
+    methods: dict[str, dict[str, Any]]
+    """Per method: `Summary.to_dict()`, and the expert it learnt from."""
+    unavailable: dict[str, str]
+
+
+def learned_factory(directory: Path) -> PolicyFactory:
     from policies.checkpoint import load_policy
     from policies.set_actor import is_set_policy, load_set_policy
 
@@ -174,7 +195,7 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
     results, budget_s = _score(wanted, dirs, spec, states, seed, search_ms)
     summary = summarise(results, seed, reference=reference,
                         baseline="decoder-only" if "decoder-only" in results else None)
-    report = {"states": states, "seed": seed, "n_uavs": spec.n_uavs,
+    report: EvalReport = {"states": states, "seed": seed, "n_uavs": spec.n_uavs,
               "model": f"{spec.model}-{spec.input_size}",
               "routes": "planned" if mission is not None else "random",
               "reference": reference,
@@ -203,8 +224,8 @@ def eval_cmd(policy: str, rl_policy: str, maddpg: str, maddpg_pp: str, set_polic
     _print_table(report, summary, experts, out)
 
 
-def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: int, seed: int,
-           search_ms: float | None) -> tuple[dict[str, Any], float | None]:
+def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: EnvSpec, states: int,
+           seed: int, search_ms: float | None) -> tuple[dict[str, list[Scores]], float | None]:
     """Every wanted method's scores on one thread; the searches last, since their budget is
     the measured decision time of the policy `swarmctl run --policy auto` flies at this N
     (`_auto_policy`) unless `search_ms` gives it."""
@@ -213,8 +234,9 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
     from policies.search import DEFAULT_BUDGET_S
     from policies.torch_state import torch_settings
 
-    first = {m: ([learned_factory(d) for d in dirs[m]] if m in LEARNED else [BASELINES[m]])
-             for m in wanted if m not in SEARCHES}
+    first: dict[str, list[PolicyFactory]] = {
+        m: ([learned_factory(d) for d in dirs[m]] if m in LEARNED else [BASELINES[m]])
+        for m in wanted if m not in SEARCHES}
     with torch_settings(threads=1):  # decisions are timed on one CPU thread
         results = score_states(first, spec, states, seed)
         searches = [m for m in wanted if m in SEARCHES]
@@ -228,12 +250,13 @@ def _score(wanted: list[str], dirs: dict[str, list[Path]], spec: Any, states: in
             budget_s = DEFAULT_BUDGET_S
         factor = {"search": 1.0, "search-100x": 100.0}
         results.update(score_states(
-            {m: [lambda env, b=factor[m] * budget_s: SearchPolicy(env, b)] for m in searches},
+            {m: [functools.partial(SearchPolicy, budget_s=factor[m] * budget_s)]
+             for m in searches},
             spec, states, seed))
     return {m: results[m] for m in METHODS if m in results}, budget_s
 
 
-def _auto_policy(results: dict[str, Any], n_uavs: int) -> str | None:
+def _auto_policy(results: Mapping[str, list[Scores]], n_uavs: int) -> str | None:
     """The scored method `--policy auto` would decide with at this N: the fixed-size
     GDM-MADDPG where one was trained for the swarm, else the any-swarm policy it takes."""
     from swarmctl.dnn_run import any_swarm_policy
@@ -244,7 +267,7 @@ def _auto_policy(results: dict[str, Any], n_uavs: int) -> str | None:
     return chosen if chosen in results else None
 
 
-def _print_table(report: dict[str, Any], summary: dict[str, Any], experts: dict[str, str],
+def _print_table(report: EvalReport, summary: Mapping[str, Summary], experts: dict[str, str],
                  out: Path) -> None:
     ref = report["reference"]
     table = Table(title=f"{report['states']} held-out states, N = {report['n_uavs']}, "

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 import click
 from rich.table import Table
@@ -22,8 +22,57 @@ from swarmctl.errors import UserError
 MODELS = (("alexnet", 224), ("vgg16", 224), ("yolov5s", 640), ("yolov5s", 320))
 SWARM_SIZES = (5, 8, 10)
 
+if TYPE_CHECKING:
+    from policies.env import SwarmEnv
 
-def _env(n_uavs: int | None = None, model: tuple[str, int] | None = None):
+
+class TimingRow(TypedDict):
+    model: str
+    n_uavs: int
+    blocks: int
+    mean_ms: float
+    p95_ms: float
+    max_ms: float
+    cpu_mean_ms: float
+
+
+class GrowthRow(TypedDict):
+    n_uavs: int
+    blocks: int
+    decisions: int
+    median_ms: float
+    max_ms: float
+    table_mb: float
+
+
+class BaselineRow(TypedDict):
+    policy: str
+    utility: float
+    gap_to_oracle: float
+    completion: float
+    aoi_ms_completed: float | None
+    decide_ms: float
+
+
+class EnvSpeed(TypedDict):
+    n_uavs: int
+    steps: int
+    steps_per_s: float
+    us_per_step: float
+    cpu_us_per_step: float
+
+
+class OracleBench(TypedDict):
+    """`swarmctl bench oracle --json`."""
+
+    oracle_timing: list[TimingRow]
+    baselines: list[BaselineRow]
+    env: EnvSpeed
+    states: int
+    oracle_growth: NotRequired[list[GrowthRow]]
+
+
+def _env(n_uavs: int | None = None, model: tuple[str, int] | None = None) -> SwarmEnv:
     from policies.env import EnvConfig, SwarmEnv
 
     config = EnvConfig()
@@ -34,14 +83,14 @@ def _env(n_uavs: int | None = None, model: tuple[str, int] | None = None):
     return SwarmEnv(config)
 
 
-def oracle_timing(n_decisions: int) -> list[dict[str, Any]]:
+def oracle_timing(n_decisions: int) -> list[TimingRow]:
     """Wall time of `StageTable.build` + `solve` per decision, per swarm size and model."""
     import numpy as np
 
     from policies.env import StageTable
     from policies.oracle import solve
 
-    rows = []
+    rows: list[TimingRow] = []
     for model in MODELS:
         for n in SWARM_SIZES:
             env = _env(n, model)
@@ -67,7 +116,7 @@ def oracle_timing(n_decisions: int) -> list[dict[str, Any]]:
     return rows
 
 
-def oracle_growth(sizes: list[int], n_decisions: int) -> list[dict[str, Any]]:
+def oracle_growth(sizes: list[int], n_decisions: int) -> list[GrowthRow]:
     """The exact DP against N on YOLOv5s-640: wall time of table build + `solve`, and the
     size of its value table, (2, L+1, 2^(N-1)+1, N) float64, which is what ends it first."""
     import numpy as np
@@ -76,7 +125,7 @@ def oracle_growth(sizes: list[int], n_decisions: int) -> list[dict[str, Any]]:
     from policies.evaluate import state_seed
     from policies.oracle import solve
 
-    rows = []
+    rows: list[GrowthRow] = []
     for n in sizes:
         env = _env(n, ("yolov5s", 640))
         times = []
@@ -93,7 +142,7 @@ def oracle_growth(sizes: list[int], n_decisions: int) -> list[dict[str, Any]]:
     return rows
 
 
-def baselines_vs_oracle(n_states: int) -> list[dict[str, Any]]:
+def baselines_vs_oracle(n_states: int) -> list[BaselineRow]:
     """Each baseline's decision on the same seeded states, scored exactly."""
     import numpy as np
 
@@ -110,7 +159,7 @@ def baselines_vs_oracle(n_states: int) -> list[dict[str, Any]]:
             out = env.evaluate(env.decode(actions))
             scores[name].append((out.utility, out.aoi_s, out.completed, took))
     oracle_u = np.array([s[0] for s in scores["oracle"]])
-    rows = []
+    rows: list[BaselineRow] = []
     for name, values in scores.items():
         u = np.array([v[0] for v in values])
         done = np.array([v[2] for v in values])
@@ -128,7 +177,7 @@ def baselines_vs_oracle(n_states: int) -> list[dict[str, Any]]:
     return rows
 
 
-def env_speed(n_steps: int) -> dict[str, Any]:
+def env_speed(n_steps: int) -> EnvSpeed:
     """Steps per second at N = 10 under uniform random actions (resets included)."""
     import numpy as np
 
@@ -179,7 +228,7 @@ def oracle(states: int, timing: int, steps: int, growth: str, as_json: bool) -> 
     from swarmctl.cli.train_set import parse_sizes
 
     sizes = list(parse_sizes(growth, "--growth", high=24)) if growth.strip() else []
-    result = {
+    result: OracleBench = {
         "oracle_timing": oracle_timing(timing),
         "baselines": baselines_vs_oracle(states),
         "env": env_speed(steps),
@@ -203,7 +252,7 @@ def oracle(states: int, timing: int, steps: int, growth: str, as_json: bool) -> 
     )
 
 
-def _timing_table(rows: list[dict[str, Any]]) -> Table:
+def _timing_table(rows: list[TimingRow]) -> Table:
     table = Table(title="Oracle time per decision (table build + DP)")
     for col in ("model", "L", "N", "mean ms", "p95 ms", "max ms", "CPU mean ms"):
         table.add_column(col, justify="left" if col == "model" else "right")
@@ -220,7 +269,7 @@ def _timing_table(rows: list[dict[str, Any]]) -> Table:
     return table
 
 
-def _growth_table(rows: list[dict[str, Any]]) -> Table:
+def _growth_table(rows: list[GrowthRow]) -> Table:
     table = Table(title="Exact DP against N (YOLOv5s-640, table build + DP)")
     for col in ("N", "L", "decisions", "median ms", "max ms", "value table MB"):
         table.add_column(col, justify="right")
@@ -230,7 +279,7 @@ def _growth_table(rows: list[dict[str, Any]]) -> Table:
     return table
 
 
-def _baseline_table(rows: list[dict[str, Any]], states: int) -> Table:
+def _baseline_table(rows: list[BaselineRow], states: int) -> Table:
     table = Table(title=f"Baselines on {states} seeded states (N = 9, YOLOv5s-640)")
     for col in (
         "policy",

@@ -5,22 +5,40 @@ from __future__ import annotations
 import json
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict
 
 import click
 from rich.table import Table
 
 from swarmctl.cli.console import make_console
 
-VARIANTS = (("mlp", 0), ("diffusion", 1), ("diffusion", 2), ("diffusion", 5), ("diffusion", 10))
+if TYPE_CHECKING:
+    import numpy as np
+
+    from policies.actors import ActorKind
+    from policies.policy import Policy
+
+VARIANTS: tuple[tuple[ActorKind, int], ...] = (
+    ("mlp", 0), ("diffusion", 1), ("diffusion", 2), ("diffusion", 5), ("diffusion", 10))
 
 
-def decision_ms(policy: object, observations: dict, repeats: int) -> float:
+class AblationRow(TypedDict):
+    actor: str
+    utility: float
+    utility_vs_oracle: float
+    gap_closed: float
+    update_ms: float | None
+    decision_ms: float
+
+
+def decision_ms(policy: Policy, observations: Mapping[str, np.ndarray], repeats: int) -> float:
     """Median wall time of one joint decision (all agents' actions) on one thread."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        policy.act(observations)  # type: ignore[attr-defined]
+        policy.act(observations)
         times.append(time.perf_counter() - t0)
     return 1e3 * sorted(times)[len(times) // 2]
 
@@ -46,12 +64,11 @@ def policy_bench(episodes: int, states: int, seed: int, expert: str, as_json: bo
     from policies.train import EnvSpec, read_log, train
 
     spec = EnvSpec()
-    rows = []
+    rows: list[AblationRow] = []
     with tempfile.TemporaryDirectory() as tmp:
         for actor, steps in VARIANTS:
             out = Path(tmp) / f"{actor}-{steps}"
-            config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1),  # type: ignore[arg-type]
-                                  expert=expert,
+            config = MADDPGConfig(actor=actor, diffusion_steps=max(steps, 1), expert=expert,
                                   decoder=default_decoder(expert))
             train(spec.make, config, episodes, seed, out, algo=actor)
             log = read_log(out / "episodes.csv")

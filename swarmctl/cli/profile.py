@@ -50,7 +50,7 @@ def profile(model: str, input_size: int | None, as_json: bool, plot: Path | None
         make_console().print(_table(prof))
 
 
-def _as_dict(prof: ModelProfile) -> dict:
+def _as_dict(prof: ModelProfile) -> dict[str, object]:
     from dataclasses import asdict
 
     return {

@@ -10,7 +10,8 @@ import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import IO, TYPE_CHECKING, NotRequired, TypedDict
 
 import click
 from rich.console import Console
@@ -20,6 +21,16 @@ from rich.table import Table
 from swarmctl.cli.console import echo_json, make_console
 from swarmctl.errors import UserError
 
+if TYPE_CHECKING:  # the command's imports are lazy, to keep `swarmctl --help` fast
+    from swarmctl.controller import Controller, FlightRecord
+    from swarmctl.dnn_run import DnnRun
+    from swarmctl.flight_run import RunOptions
+    from swarmctl.mission import Mission
+    from swarmctl.nodes import NodesRequest
+    from swarmctl.report import Report
+    from swarmctl.route import Route
+    from swarmctl.view.live import BrowserView
+
 BENCH_MISSION = Path("missions/paper-w50.yaml")
 BENCH_SPEEDUPS = (50.0, 100.0, 200.0)
 BENCH_BATTERY_WH = 2000.0
@@ -27,7 +38,7 @@ BENCH_BATTERY_WH = 2000.0
 FAITHFUL_PCT = 2.0
 
 
-def _route(mission: Any, route_file: Path | None) -> Any:
+def _route(mission: Mission, route_file: Path | None) -> Route:
     from swarmctl.plan_files import import_route
     from swarmctl.planner.routes import plan
 
@@ -38,7 +49,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 OUT_LOCK = ".swarmctl-run.lock"
 
 
-def _hold_out_dir(out: Path) -> Any:
+def _hold_out_dir(out: Path) -> IO[str]:
     """An exclusive lock on `out` for this run (flock on a file in it, released when the
     process ends however it ends): a second run on the same --out is refused instead of
     both writing the same report."""
@@ -59,25 +70,27 @@ def _hold_out_dir(out: Path) -> Any:
     return fh
 
 
-def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+def _terminate_as_interrupt(signum: int, frame: FrameType | None) -> None:
     """SIGTERM outside the flight (planning, starting vehicles): unwind as Ctrl-C does, so
     the vehicle processes are stopped on the way out instead of left behind."""
     raise KeyboardInterrupt
 
 
-async def _fly(mission: Any, route: Any, opts: Any, console: Console, out: Path,
-               dnn: Any = None, web_view: str | None = None) -> Any:
+async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Console, out: Path,
+               dnn: DnnRun | None = None, web_view: str | None = None) -> FlightRecord:
     """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up.
 
     With a DNN stage, every vehicle must be on the bus before the flight starts, and the
     stage's summary joins the record. The browser view's snapshot is kept in OUT/live.json
     while the flight runs (`swarmctl view OUT --attach`); `web_view` ([HOST:]PORT) also
     serves the view (swarmctl.view) on this loop until the flight ends."""
+    from swarmctl.controller import TargetHook
     from swarmctl.flight_run import execute
     from swarmctl.live_view import LiveView
     from swarmctl.view.live import LiveSource
     from swarmctl.view.live_file import LIVE_FILE, LiveFileWriter
 
+    stage = dnn.stage if dnn is not None else None
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     main = asyncio.current_task()
@@ -97,18 +110,18 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, out: Path,
                 view.refresh()
             await asyncio.sleep(0.25)
 
-    web: Any = None
-    source = LiveSource(dnn.stage if dnn is not None else None)
+    web: BrowserView | None = None
+    source = LiveSource(stage)
     live_file = LiveFileWriter(source, out / LIVE_FILE)
     (out / LIVE_FILE).unlink(missing_ok=True)  # an earlier run's, ended: not this one
 
-    def ready(controller: Any) -> None:
+    def ready(controller: Controller) -> None:
         source.record = controller.record
         view = LiveView(controller.record, console)
         view.__enter__()
         controller.notify = view.line
-        if dnn is not None:  # the stage's own lines (a vehicle left, a task lost) too
-            dnn.stage.notify = view.line
+        if stage is not None:  # the stage's own lines (a vehicle left, a task lost) too
+            stage.notify = view.line
         views.append(view)
 
     refresher = loop.create_task(refresh())
@@ -119,17 +132,17 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, out: Path,
 
             web = await open_live_view(web_view, source)
             console.print(f"view: {web.url}", highlight=False, markup=False)
-        hooks = []
-        if dnn is not None:
+        hooks: list[TargetHook] = []
+        if stage is not None:
             try:
-                await dnn.stage.wait_ready()
+                await stage.wait_ready()
             except TimeoutError as exc:
                 raise UserError(f"DNN stage: {exc}") from None
-            hooks.append(dnn.stage.on_target)
+            hooks.append(stage.on_target)
         record = await execute(mission, route, opts, hooks=hooks, stop=stop,
                                controller_ready=ready)
-        if dnn is not None:
-            record.dnn = dnn.stage.summary()
+        if stage is not None:
+            record.dnn = stage.summary()
         return record
     finally:
         source.ended = True
@@ -301,7 +314,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         raise click.exceptions.Exit(report["outcome"]["exit_code"])
 
 
-def _print_summary(console: Console, name: str, report: dict[str, Any], out: Path) -> None:
+def _print_summary(console: Console, name: str, report: Report, out: Path) -> None:
     """The run's closing lines: flight, DNN tasks, where the outputs are (user text is not
     markup)."""
     done = sum(v["status"] == "completed" for v in report["vehicles"].values())
@@ -339,7 +352,8 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
                   markup=False)
 
 
-def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]:
+def _nodes_request(mission: Mission, opts: RunOptions, timeout_s: float
+                   ) -> tuple[RunOptions, NodesRequest]:
     """`--nodes`: the controller listens as `--attach` does, on free ports unless pinned,
     and the join tells every vehicle where (`swarmctl.nodes`)."""
     from dataclasses import replace
@@ -356,8 +370,9 @@ def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]
 
 
 @contextlib.contextmanager
-def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | None,
-                       ready_timeout: float | None) -> Iterator[Any]:
+def _vehicle_processes(mission: Mission, opts: RunOptions, dnn: DnnRun | None,
+                       signing_key: Path | None, ready_timeout: float | None
+                       ) -> Iterator[RunOptions]:
     """Start one process per vehicle (`swarmctl.processes`); yield the options that attach
     to them, on the ports picked once every vehicle was up."""
     from dataclasses import replace
@@ -386,7 +401,23 @@ def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | No
         yield replace(opts, attach=True, base_port=procs.base_port, gcs_port=procs.gcs_port)
 
 
-def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:
+class BenchRow(TypedDict):
+    """One speed-up of `swarmctl bench run` (a row of its table and its JSON)."""
+
+    speedup: float | None
+    completed: int
+    vehicles: int
+    wall_s: float
+    sim_s: float | None
+    upload_s: float
+    planned_km: float
+    flown_km: float
+    flown_over_planned: float | None
+    sim_vs_slowest_pct: NotRequired[float | None]
+    faithful: NotRequired[bool]
+
+
+def _bench_row(report: Report, wall_s: float) -> BenchRow:
     vehicles = report["vehicles"].values()
     return {
         "speedup": report["speedup"],
@@ -426,7 +457,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
         raise UserError("--speedups: each must be within [1, 200]")
     mission = load_mission(mission_file)
     route = plan(mission)
-    rows = []
+    rows: list[BenchRow] = []
     with make_console(stderr=True).status("flying") as status:
         for factor in factors:
             status.update(f"{mission.name} at speed-up {factor:g}")
@@ -443,7 +474,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
             and abs(row["flown_over_planned"] - 1.0) * 100 <= FAITHFUL_PCT
             and row["sim_vs_slowest_pct"] is not None
             and abs(row["sim_vs_slowest_pct"]) <= FAITHFUL_PCT)
-    faithful = [r["speedup"] for r in rows if r["faithful"]]
+    faithful = [r["speedup"] for r in rows if r["faithful"] and r["speedup"] is not None]
     best = max(faithful) if faithful else None
     if as_json:
         click.echo(json.dumps({"mission": mission.name, "rows": rows,

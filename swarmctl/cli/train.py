@@ -8,16 +8,33 @@ import os
 import shlex
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypedDict, TypeVar
 
 import click
 
 from swarmctl.errors import UserError
 
-ALGOS = {"gdm-maddpg": "diffusion", "maddpg": "mlp"}
+if TYPE_CHECKING:  # torch loads with policies: the command imports them when it runs
+    from _typeshed import DataclassInstance
+
+    from policies.actors import ActorKind
+    from policies.maddpg import Decoder
+    from policies.train import EpisodeLog, TrainJob
+
+C = TypeVar("C", bound="DataclassInstance")
+
+ALGOS: dict[str, ActorKind] = {"gdm-maddpg": "diffusion", "maddpg": "mlp"}
 """CLI name -> actor kind."""
 DEFAULT_EPISODES = 80
-SWEEPS = {
+class SweepChanges(TypedDict, total=False):
+    """The MADDPGConfig fields a Fig. 7 sweep varies."""
+
+    lr_actor: float
+    lr_critic: float
+    batch_size: int
+
+
+SWEEPS: dict[str, tuple[str, dict[str, SweepChanges]]] = {
     "lr": ("learning rate", {"1e-2": {"lr_actor": 1e-2, "lr_critic": 1e-2},
                              "1e-3": {"lr_actor": 1e-3, "lr_critic": 1e-3},
                              "1e-4": {"lr_actor": 1e-4, "lr_critic": 1e-4}}),
@@ -37,7 +54,7 @@ def planned_route(mission_file: Path) -> tuple[int, tuple[tuple[float, float, fl
     return mission.swarm.vehicles, tuple((s.east_m, s.north_m, s.task_gb) for s in route.stops)
 
 
-def parse_overrides(config: Any, pairs: tuple[str, ...]) -> Any:
+def parse_overrides(config: C, pairs: tuple[str, ...]) -> C:
     """Apply `field=value` pairs to a config dataclass, typed by the field's default."""
     fields = {f.name: f for f in dataclasses.fields(config)}
     changes: dict[str, Any] = {}
@@ -94,7 +111,7 @@ def model_option(text: str) -> tuple[str, int]:
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint in --out.")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: int, model: str,
-              diffusion_steps: int, expert: str, decoder: str | None, threads: int,
+              diffusion_steps: int, expert: str, decoder: Decoder | None, threads: int,
               overrides: tuple[str, ...],
               sweep: str | None, resume: bool, out: Path) -> None:
     """Train a task-assignment policy; CSV log, safetensors checkpoints, resumable."""
@@ -110,8 +127,8 @@ def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: 
     if decoder == "pipeline" and expert == "none":
         raise UserError("--decoder pipeline learns from the oracle's decoding steps: "
                         "use --expert oracle, or --decoder independent for pure RL")
-    base = MADDPGConfig(actor=ALGOS[algo], diffusion_steps=diffusion_steps,  # type: ignore[arg-type]
-                        expert=expert, decoder=decoder)  # type: ignore[arg-type]
+    base = MADDPGConfig(actor=ALGOS[algo], diffusion_steps=diffusion_steps, expert=expert,
+                        decoder=decoder)
     config = parse_overrides(base, overrides)
     name = "maddpg-pp" if algo == "maddpg" and route is not None else algo
     env = EnvSpec(n_uavs=n_uavs, model=model_name, input_size=input_size, route=route)
@@ -139,7 +156,7 @@ def train_cmd(algo: str, mission: Path | None, episodes: int, seed: int, seeds: 
         click.echo(f"wrote {out / f'fig7_{sweep}.png'}")
 
 
-def _run_with_progress(jobs: list[Any]) -> None:
+def _run_with_progress(jobs: list[TrainJob]) -> None:
     """One bar per seed; several seeds run in spawned processes, one torch thread each."""
     import multiprocessing as mp
     import queue as queue_mod
@@ -158,12 +175,12 @@ def _run_with_progress(jobs: list[Any]) -> None:
             "train", total=job.episodes, label=job.out_dir.name, reward=float("nan"),
             utility=float("nan"), update_ms=float("nan")) for job in jobs}
 
-        def show(key: str, log: Any) -> None:
+        def show(key: str, log: EpisodeLog) -> None:
             progress.update(tasks[key], completed=log.episode + 1, reward=log.reward,
                             utility=log.utility, update_ms=log.update_ms)
 
         class Direct:
-            def put(self, item: tuple[str, Any]) -> None:
+            def put(self, item: tuple[str, EpisodeLog], /) -> None:
                 show(*item)
 
         if len(jobs) == 1:

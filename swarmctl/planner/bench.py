@@ -60,6 +60,16 @@ def _settings(method: str, reference_s: float) -> Settings:
     return Settings(refine=method != "alg1")
 
 
+def _method_run(p: Problem, method: str, reference_s: float) -> Callable[[], np.ndarray]:
+    """One planning method on `p`, to be timed (settings included)."""
+    return lambda: solve(p, _settings(method, reference_s))
+
+
+def _lkh_run(p: Problem, lkh_runs: int) -> Callable[[], np.ndarray]:
+    """LKH-3 on `p`'s arc costs, to be timed (the costs included)."""
+    return lambda: lkh_tour(p.arc_costs(), lkh_runs)
+
+
 def _timed(run: Callable[[], np.ndarray]) -> tuple[np.ndarray, float, float]:
     wall, cpu = time.perf_counter(), time.process_time()
     order = run()
@@ -80,9 +90,8 @@ def bench_row(targets: int, instances: int, reference_s: float, lkh_runs: int,
         p = Problem(tuple(f"T{q + 1}" for q in range(targets)), inst.east_north_m,
                     inst.task_gb, theta=0.5, rho=0.5, speed_mps=20.0, rate_gb_per_s=10.0 / 60)
         d, c = p.distances(), p.arc_costs()
-        runs: dict[str, Callable[[], np.ndarray]] = {
-            m: (lambda m=m, p=p: solve(p, _settings(m, reference_s))) for m in METHODS}
-        runs[YARDSTICK] = lambda p=p: lkh_tour(p.arc_costs(), lkh_runs)
+        runs = {m: _method_run(p, m, reference_s) for m in METHODS}
+        runs[YARDSTICK] = _lkh_run(p, lkh_runs)
         for m, run in runs.items():
             order, w_s, c_s = _timed(run)
             wall[m].append(w_s)
