@@ -30,8 +30,10 @@ browser:
 test: $(STAMP) browser
 	$(BIN)/python -m pytest -q
 
+# ruff, then mypy on swarmctl, vehicles_sim and policies (pyproject's [tool.mypy]).
 lint: $(STAMP)
 	$(BIN)/ruff check swarmctl vehicles_sim policies tests examples
+	$(BIN)/mypy
 
 clean:
-	rm -rf out build *.egg-info
+	rm -rf out build *.egg-info .mypy_cache
