@@ -20,9 +20,14 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING
 
 from vehicles_sim.swarm import Swarm, SwarmConfig
+
+if TYPE_CHECKING:  # torch loads with them: `preload` imports them before the first fork
+    from policies.models import SplitModel
+    from vehicles_sim.bus.auth import BusCredentials
+    from vehicles_sim.compute.vehicle import DnnSpec
 
 STOP_SIGNALS = {signal.SIGTERM, signal.SIGINT}
 
@@ -55,14 +60,14 @@ class Preloaded:
     """Everything the fleet's vehicles share, built before the first fork."""
 
     args: argparse.Namespace
-    spec: Any
+    spec: DnnSpec
     """The run's `DnnSpec`, its policy shapes already computed."""
-    models: dict[str, Any]
+    models: dict[str, SplitModel]
     """Model name -> `SplitModel`: one set of weights, shared by every forked vehicle."""
     home: tuple[float, float, float]
     params: dict[str, float]
     policy_key: bytes | None
-    auth: Any
+    auth: BusCredentials | None
     signing_key: bytes | None
 
 

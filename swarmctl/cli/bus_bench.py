@@ -8,7 +8,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from rich.console import Console
@@ -16,6 +16,9 @@ from rich.table import Table
 
 from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    from vehicles_sim.compute.bench import Fleet
 
 CODEC_SIZES = (64 << 10, 1 << 20, 8 << 20)
 CODEC_TARGET = 0.15
@@ -78,7 +81,7 @@ HOTSWAP_TARGET_MS = 200.0
 
 
 @contextmanager
-def _fleet(n: int, threads: int = 0) -> Iterator[Any]:
+def _fleet(n: int, threads: int = 0) -> Iterator[Fleet]:
     """`n` follower processes with policy agents, keyed with the bench's own key."""
     from vehicles_sim.compute.bench import KEY, Fleet
 
@@ -152,7 +155,7 @@ SECTIONS: dict[str, Callable[[BenchOptions], list[Section]]] = {
 """The bench's tables by name."""
 
 
-def _cell(key: str, value: Any) -> str:
+def _cell(key: str, value: object) -> str:
     if key == "vs_raw_zenoh":
         return f"{value:+.1%}"
     if value is None:

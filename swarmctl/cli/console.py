@@ -9,7 +9,6 @@ wrapped and tables are laid out at their natural width.
 from __future__ import annotations
 
 import json
-from typing import Any
 
 import click
 from rich.console import Console
@@ -31,12 +30,12 @@ def make_console(stderr: bool = False, min_width: int | None = None) -> Console:
     return console
 
 
-def echo_json(document: Any) -> None:
+def echo_json(document: object) -> None:
     """Print one JSON object on stdout: the whole of what a `--json` command writes there."""
     click.echo(json.dumps(document, indent=2))
 
 
-def echo_json_line(document: Any) -> None:
+def echo_json_line(document: object) -> None:
     """Print one JSON object as one line on stdout, flushed: for a command that reports as
     it goes (`swarmctl sim`), so a script reads each object when it comes."""
     click.echo(json.dumps(document))

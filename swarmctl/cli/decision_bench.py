@@ -13,7 +13,7 @@ import json
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, TypedDict
 
 import click
 from rich.table import Table
@@ -21,9 +21,37 @@ from rich.table import Table
 from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
 
+if TYPE_CHECKING:  # torch loads with policies: the command imports them when it runs
+    import numpy as np
+    from torch import nn
+
+    from policies.env.swarm_env import SwarmEnv
+    from policies.maddpg import ActorPolicy
+    from policies.policy import Policy
+    from policies.set_actor import SetPolicy
+    from policies.train import EnvSpec
+
+
+class PolicyKind(TypedDict):
+    """How the table names a policy's actor and decoder."""
+
+    actor: str
+    decoder: str
+
+
+class DecisionRow(PolicyKind):
+    """One policy of `swarmctl bench decision`."""
+
+    policy: str
+    median_ms: float
+    p90_ms: float
+    actor_ms: float
+    rest_ms: float
+    actor_calls: float
+
 
 @contextmanager
-def actor_clock(actor: Any) -> Iterator[list[float]]:
+def actor_clock(actor: nn.Module) -> Iterator[list[float]]:
     """Seconds of every actor forward call while inside, from the module's own hooks."""
     spent: list[float] = []
     started: list[float] = []
@@ -38,13 +66,13 @@ def actor_clock(actor: Any) -> Iterator[list[float]]:
 
 
 @contextmanager
-def scorer_clock(policy: Any) -> Iterator[list[float]]:
+def scorer_clock(policy: SetPolicy) -> Iterator[list[float]]:
     """Seconds of every scorer call of a set policy while inside: its scorer runs in numpy
     (`policies.set_numpy`), so there are no module hooks to read it by."""
     spent: list[float] = []
     inner = policy.forward
 
-    def timed(tokens: Any) -> Any:
+    def timed(tokens: np.ndarray) -> np.ndarray:
         started = time.perf_counter()
         out = inner(tokens)
         spent.append(time.perf_counter() - started)
@@ -61,7 +89,7 @@ FIXED_SIZE = ("default", "maddpg")
 ANY_SWARM = ("gdm-set", "gdm-set-rl", "mlp-set-rl")
 
 
-def _decide(policy: Any, env: Any, seed: int, k: int) -> float:
+def _decide(policy: Policy, env: SwarmEnv, seed: int, k: int) -> float:
     from policies.evaluate import state_seed
 
     observations, _ = env.reset(seed=state_seed(seed, k))
@@ -112,14 +140,17 @@ def decision_bench(names: tuple[str, ...], n_uavs: int, states: int, repeats: in
                "(the decoder's look-ahead, features and masks); both medians over the states.")
 
 
-def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
-             seed: int) -> list[dict[str, Any]]:
+def _measure(spec: EnvSpec, names: tuple[str, ...], states: int, repeats: int,
+             seed: int) -> list[DecisionRow]:
     """One row per policy: its decisions timed alternating pass by pass, then its actor's
     share in a pass of its own."""
     import numpy as np
 
+    from policies.maddpg import ActorPolicy
+
     env = spec.make()
-    policies, kinds = {}, {}
+    policies: dict[str, ActorPolicy | SetPolicy] = {}
+    kinds: dict[str, PolicyKind] = {}
     for name in dict.fromkeys(names):
         try:
             policies[name], kinds[name] = _load(name, env)
@@ -133,10 +164,13 @@ def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
     for _ in range(repeats):
         for name, policy in policies.items():
             totals[name] += [_decide(policy, env, seed, k) for k in range(states)]
-    rows = []
+    rows: list[DecisionRow] = []
     for name, policy in policies.items():
-        actor, rest, calls = [], [], 0
-        clock = actor_clock(policy.actor) if hasattr(policy, "actor") else scorer_clock(policy)
+        actor: list[float] = []
+        rest: list[float] = []
+        calls = 0
+        clock = (actor_clock(policy.actor) if isinstance(policy, ActorPolicy)
+                 else scorer_clock(policy))
         with clock as spent:  # a pass of its own: the clock costs time too
             for k in range(states):
                 total = _decide(policy, env, seed, k)
@@ -157,7 +191,7 @@ def _measure(spec: Any, names: tuple[str, ...], states: int, repeats: int,
     return rows
 
 
-def _load(name: str, env: Any) -> tuple[Any, dict[str, str]]:
+def _load(name: str, env: SwarmEnv) -> tuple[ActorPolicy | SetPolicy, PolicyKind]:
     """The policy `name` deciding in `env`, and its actor and decoder as the table names them."""
     from policies.checkpoint import load_policy, read_policy_meta, resolve_policy_dir
     from policies.set_actor import is_set_policy, load_set_policy, set_policy_meta

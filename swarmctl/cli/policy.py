@@ -3,15 +3,23 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, TypeVar
 
 import click
 from rich.table import Table
 
 from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from vehicles_sim.bus.policy_msg import PolicyAck
+
+F = TypeVar("F", bound=Callable[..., object])
 
 DEFAULT_BUS_FILE = Path("out/run/bus.json")
 
@@ -44,7 +52,7 @@ def _where(bus_file: Path, run: str | None, connect: str | None,
                  frozenset(saved["vehicles"]) if "vehicles" in saved else None)
 
 
-def _session(where: Where) -> Any:
+def _session(where: Where) -> zenoh.Session:
     """A client of the router, or a peer linked to the run's hub on loopback, presenting
     the run's credentials."""
     from vehicles_sim.bus.auth import BusCredentials
@@ -72,13 +80,13 @@ _bus_options = [
 ]
 
 
-def bus_options(fn: Any) -> Any:
+def bus_options(fn: F) -> F:
     for option in reversed(_bus_options):
         fn = option(fn)
     return fn
 
 
-def _print(acks: dict[int, Any], title: str, as_json: bool) -> None:
+def _print(acks: dict[int, PolicyAck], title: str, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps({str(v): {"running": a.running, "pushed": a.pushed,
                                         "reason": a.reason} for v, a in sorted(acks.items())}))

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from rich.table import Table
 
 from swarmctl.cli.console import make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    from policies.evaluate import PolicyFactory
 
 MLP = "mlp"
 
@@ -59,7 +62,7 @@ def measure(configs: dict[str, list[Path]], n_uavs: int, model: tuple[str, int],
     from policies.train import EnvSpec
 
     reference = "oracle" if n_uavs <= ORACLE_MAX_UAVS else "decoder-only"
-    factories: dict[str, list[Any]] = {
+    factories: dict[str, list[PolicyFactory]] = {
         label: [load_set_policy(d).bound for d in dirs] for label, dirs in configs.items()}
     factories["decoder-only"] = [BASELINES["decoder-only"]]
     if reference == "oracle":

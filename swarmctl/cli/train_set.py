@@ -7,16 +7,27 @@ import csv
 import shlex
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from swarmctl.errors import UserError
 
-ALGOS = {"gdm-set": "diffusion", "mlp-set": "mlp", "gdm-set-rl": "diffusion",
-         "mlp-set-rl": "mlp"}
+if TYPE_CHECKING:  # torch loads with policies: the command imports them when it runs
+    from _typeshed import DataclassInstance
+    from rich.progress import Progress
+    from torch import nn
+
+    from policies.actors import ActorKind
+    from policies.set_actor import SetConfig
+    from policies.set_rl import RoundLog
+    from policies.set_train import FitLog
+
+ALGOS: dict[str, ActorKind] = {"gdm-set": "diffusion", "mlp-set": "mlp",
+                               "gdm-set-rl": "diffusion", "mlp-set-rl": "mlp"}
 """CLI name -> scorer kind; the -rl ones learn by reward alone (`policies.set_rl`)."""
 LOG_NAME = "fit.csv"
 RL_LOG_NAME = "rl.csv"
@@ -76,28 +87,29 @@ def train_set_cmd(algo: str, rounds: int, decisions: int, epochs: int, sizes: st
         from policies.set_rl import RL_SIZES
 
         drawn = RL_SIZES if sizes is None else parse_sizes(sizes)
-        extra = _reinforce(config, rounds, drawn, seed, out)
+        scorer, extra = _reinforce(config, rounds, drawn, seed, out)
     else:
         from policies.set_train import TeacherSpec
 
         drawn = TeacherSpec().sizes if sizes is None else parse_sizes(sizes)
-        extra = _imitate(config, decisions, epochs, drawn, teacher_width, seed, out)
+        scorer, extra = _imitate(config, decisions, epochs, drawn, teacher_width, seed, out)
     extra["wall_s"] = round(time.perf_counter() - start, 1)
-    save_set_policy(out, extra.pop("scorer"), config, algo, made_by, {**extra, "seed": seed})
+    save_set_policy(out, scorer, config, algo, made_by, {**extra, "seed": seed})
     click.echo(f"wrote {out}/: policy.json, policy.safetensors, "
                f"{RL_LOG_NAME if algo.endswith('-rl') else LOG_NAME} "
                f"({time.perf_counter() - start:.0f} s)")
 
 
-def _progress() -> Any:
+def _progress() -> Progress:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TextColumn("{task.fields[note]}"), TimeElapsedColumn())
 
 
-def _imitate(config: Any, decisions: int, epochs: int, sizes: tuple[int, ...],
-             teacher_width: int, seed: int, out: Path) -> dict[str, Any]:
+def _imitate(config: SetConfig, decisions: int, epochs: int, sizes: tuple[int, ...],
+             teacher_width: int, seed: int, out: Path) -> tuple[nn.Module, dict[str, Any]]:
+    """The scorer fitted to the teacher's moves, and what policy.json says of its data."""
     from policies.set_train import TeacherSpec, collect, fit
 
     spec = replace(TeacherSpec(), sizes=sizes, search_width=teacher_width)
@@ -107,9 +119,9 @@ def _imitate(config: Any, decisions: int, epochs: int, sizes: tuple[int, ...],
                         lambda k: progress.update(label, completed=k + 1))
         progress.update(label, note=f"{len(steps)} steps")
         epoch_bar = progress.add_task("fit", total=epochs, note="")
-        logs = []
+        logs: list[FitLog] = []
 
-        def shown(log: Any) -> None:
+        def shown(log: FitLog) -> None:
             logs.append(log)
             progress.update(epoch_bar, completed=log.epoch + 1,
                             note=f"loss {log.loss:.3f}, teacher's move {100 * log.accuracy:.1f} %")
@@ -118,20 +130,21 @@ def _imitate(config: Any, decisions: int, epochs: int, sizes: tuple[int, ...],
     _write_csv(out / LOG_NAME, logs)
     teacher = {"sizes": list(spec.sizes), "models": [list(m) for m in spec.models],
                "oracle_max_uavs": spec.oracle_max_uavs, "search_width": teacher_width}
-    return {"scorer": scorer, "teacher": teacher, "decisions": decisions, "steps": len(steps),
-            "epochs": epochs}
+    return scorer, {"teacher": teacher, "decisions": decisions, "steps": len(steps),
+                    "epochs": epochs}
 
 
-def _reinforce(config: Any, rounds: int, sizes: tuple[int, ...], seed: int, out: Path
-               ) -> dict[str, Any]:
+def _reinforce(config: SetConfig, rounds: int, sizes: tuple[int, ...], seed: int, out: Path
+               ) -> tuple[nn.Module, dict[str, Any]]:
+    """The scorer learnt by reward alone, and what policy.json says of how."""
     from policies.set_rl import RLConfig, train_rl
 
     rl = RLConfig(rounds=rounds, sizes=sizes)
     with _progress() as progress:
         bar = progress.add_task("rounds", total=rounds, note="")
-        logs = []
+        logs: list[RoundLog] = []
 
-        def shown(log: Any) -> None:
+        def shown(log: RoundLog) -> None:
             logs.append(log)
             note = f"gain over nothing {log.gain:.4f}"
             if log.validation_gain == log.validation_gain:
@@ -141,11 +154,11 @@ def _reinforce(config: Any, rounds: int, sizes: tuple[int, ...], seed: int, out:
         scorer, _ = train_rl(rl, config, seed, on_round=shown)
     _write_csv(out / RL_LOG_NAME, logs)
     learner = {k: v for k, v in asdict(rl).items() if k not in ("sizes", "models")}
-    return {"scorer": scorer, "teacher": None, "rl": learner, "sizes": list(sizes),
-            "models": [list(m) for m in rl.models]}
+    return scorer, {"teacher": None, "rl": learner, "sizes": list(sizes),
+                    "models": [list(m) for m in rl.models]}
 
 
-def _write_csv(path: Path, logs: list[Any]) -> None:
+def _write_csv(path: Path, logs: Sequence[DataclassInstance]) -> None:
     rows = [asdict(log) for log in logs]
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, list(rows[0]) if rows else [])

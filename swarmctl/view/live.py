@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmctl.controller import FlightRecord
 from swarmctl.view.server import ViewServer, parse_address
 from swarmctl.view.snapshot import RunState, snapshot
+
+if TYPE_CHECKING:
+    from swarmctl.dnn_stage import DnnStage
 
 
 class LiveSource:
@@ -16,7 +19,7 @@ class LiveSource:
     Reads the same objects the terminal table reads, on the same loop, so nothing is copied
     and the flight is never waited for."""
 
-    def __init__(self, stage: Any = None):
+    def __init__(self, stage: DnnStage | None = None):
         self.stage = stage
         """The run's `DnnStage`, or None without a DNN stage."""
         self.record: FlightRecord | None = None

@@ -18,9 +18,13 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
+
+if TYPE_CHECKING:
+    import zenoh
+    import zenoh.handlers
 
 WINDOW = 4
 DATA_KEY = "bench/bus/data"
@@ -164,11 +168,15 @@ def measure_zenoh(sizes: list[int], rounds: int, round_bytes: int, pings: int) -
     return rows
 
 
-def _sender(pub: Any, make: Callable[[], Any]) -> Callable[[], None]:
+Payload = bytes | zenoh.ZBytes
+
+
+def _sender(pub: zenoh.Publisher, make: Callable[[], Payload]) -> Callable[[], None]:
     return lambda: pub.put(make())
 
 
-def _await_receiver(pub: Any, acks: Any) -> None:
+def _await_receiver(pub: zenoh.Publisher,
+                    acks: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]) -> None:
     """Ping until the receiver answers, then drain the extra acks."""
     deadline = time.monotonic() + _READY_TIMEOUT_S
     while acks.try_recv() is None:
@@ -187,7 +195,7 @@ def _payload(size: int) -> bytes:
     return os.urandom(size)
 
 
-def _payload_maker(encoding: str, size: int) -> Callable[[], Any]:
+def _payload_maker(encoding: str, size: int) -> Callable[[], Payload]:
     if encoding == "raw":
         payload = _payload(size)
         return lambda: payload

@@ -10,10 +10,13 @@ from __future__ import annotations
 import json
 import socket
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from vehicles_sim.bus.auth import BusCredentials
 from vehicles_sim.ports import free_port
+
+if TYPE_CHECKING:  # imported where a session opens, so importing this module stays cheap
+    import zenoh
 
 Mode = Literal["peer", "client", "router"]
 
@@ -121,7 +124,7 @@ def router_config(listen: str = DEFAULT_ROUTER_ENDPOINT,
     return _base("router", [listen], [], ShmSettings(), auth)
 
 
-def to_zenoh(config: dict[str, Any]) -> Any:
+def to_zenoh(config: dict[str, Any]) -> zenoh.Config:
     """Build the `zenoh.Config` (imported here so importing this module stays cheap)."""
     import zenoh
 

@@ -22,11 +22,13 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
+import zenoh
 
 from policies.env.assignment import Assignment
+from policies.policy import Policy
 from policies.profile import load_profile
 from policies.torch_state import torch_settings
 from vehicles_sim.bus import keys
@@ -44,6 +46,9 @@ from vehicles_sim.bus.session import (
 from vehicles_sim.bus.shm import ShmTensorEncoder
 from vehicles_sim.compute.node import Submitter
 from vehicles_sim.compute.vehicle import DnnSpec
+
+if TYPE_CHECKING:
+    from policies.models import SplitModel
 
 RUN = "bench"
 MODEL, SIZE = "yolov5s", 640
@@ -146,13 +151,13 @@ def copy_cost_s(encoder: ShmTensorEncoder, frame: TensorFrame, reps: int = 5) ->
 class Splitter:
     """Runs one YOLOv5s task over followers 1..k from the fleet's hub and times it."""
 
-    def __init__(self, fleet: Fleet, image: torch.Tensor, model: Any):
+    def __init__(self, fleet: Fleet, image: torch.Tensor, model: SplitModel):
         self._model, self._state = model, model.initial_state(image)
         self._got: queue.Queue[tuple[TensorFrame, float, float]] = queue.Queue()
         self._sub = declare_subscriber(fleet.session, keys.result(RUN, 0), self._on_result)
         self._submitter = Submitter(fleet.session)
 
-    def _on_result(self, sample: Any) -> None:
+    def _on_result(self, sample: zenoh.Sample) -> None:
         arrived = time.time()
         frame = decode_tensors(sample.payload.to_bytes())
         self._got.put((frame, arrived, time.time()))
@@ -298,14 +303,14 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
     n = len(fleet.procs) + 1
     spec = DnnSpec(RUN, n, MODEL, SIZE)
     (obs_shape, act_shape) = spec.shapes
-    built: dict[int, Any] = {}
+    built: dict[int, Policy] = {}
 
-    def build(weights: bytes, architecture: str) -> Any:
+    def build(weights: bytes, architecture: str) -> Policy:
         policy = policy_from_weights(weights, architecture)
         built[len(built) + 1] = policy
         return policy
 
-    slot: PolicySlot[Any] = PolicySlot(0, None)
+    slot: PolicySlot[Policy | None] = PolicySlot(0, None)
     agent = PolicyAgent(fleet.session, RUN, 0, slot, KEY, obs_shape, act_shape, build)
     pusher = Pusher(fleet.session, RUN)
     discover(fleet.session, RUN, count=n)
