@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -34,6 +34,9 @@ from policies.pipeline import LookAhead, Move, Step, lookahead, terminal_constan
 from policies.set_actor import SetConfig, StepTokens, make_scorer, step_tokens
 from policies.set_train import MODELS, padded, train_seed
 from policies.torch_state import torch_settings
+
+if TYPE_CHECKING:
+    from policies.env.swarm_env import SwarmEnv
 
 RL_SIZES = (2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 16, 24, 32, 48, 64)
 
@@ -213,7 +216,7 @@ def train_rl(config: RLConfig, scorer_config: SetConfig, seed: int,
             with torch.no_grad():
                 return scorer(torch.from_numpy(tokens)).numpy()
 
-        envs: dict[tuple[int, str, int], object] = {}
+        envs: dict[tuple[int, str, int], SwarmEnv] = {}
         combos = [(n, m) for n in config.sizes for m in config.models]
 
         def draw(pick: np.random.Generator, env_seed: int) -> tuple[DecisionState, float]:
@@ -221,7 +224,7 @@ def train_rl(config: RLConfig, scorer_config: SetConfig, seed: int,
             n, (model, size) = combos[int(pick.integers(len(combos)))]
             if (n, model, size) not in envs:
                 envs[n, model, size] = EnvSpec(n_uavs=n, model=model, input_size=size).make()
-            env: Any = envs[n, model, size]
+            env = envs[n, model, size]
             env.reset(seed=env_seed)
             return env.decision, env.evaluate(env.decode({})).utility
 

@@ -7,7 +7,7 @@ import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import NotRequired, TypedDict
 
 from swarmctl.flight_energy import FlightEnergy
 from swarmctl.mission import Mission
@@ -26,14 +26,55 @@ def gain_pct(route: Route, baseline: Route) -> float:
     return 100.0 * (1.0 - route.cost / baseline.cost) if baseline.cost else 0.0
 
 
-def _summary(route: Route) -> dict[str, Any]:
+class RouteSummary(TypedDict):
+    sequence: list[str]
+    cost: float
+    distance_m: float
+
+
+class Baseline(RouteSummary):
+    gain_pct: float
+
+
+PlanLeg = TypedDict("PlanLeg", {"from": str, "to": str, "distance_m": float,
+                                "t_next_s": float, "t_q_s": float})
+
+
+class PlanStop(TypedDict):
+    id: str
+    east_m: float
+    north_m: float
+    task_gb: float
+    hover_s: float
+
+
+class PlanJson(RouteSummary):
+    """plan.json (docs/planner.md says what each field measures)."""
+
+    mission: str
+    method: str
+    seed: int
+    legs: list[PlanLeg]
+    stops: list[PlanStop]
+    hover_s: float
+    planner_s: float
+    baseline: dict[str, Baseline]
+    flight_energy: NotRequired[dict[str, float | bool]]
+
+
+class _EnergyPart(TypedDict, total=False):
+    flight_energy: dict[str, float | bool]
+
+
+def _summary(route: Route) -> RouteSummary:
     return {"sequence": list(route.sequence), "cost": route.cost, "distance_m": route.distance_m}
 
 
 def plan_json(route: Route, greedy: Route, planner_s: float,
-              energy: FlightEnergy | None = None) -> dict[str, Any]:
+              energy: FlightEnergy | None = None) -> PlanJson:
     """The plan.json document: the issue's fields, plus stops with their hover times and the
     flight's energy beside the battery."""
+    energy_part: _EnergyPart = {} if energy is None else {"flight_energy": energy.to_dict()}
     return {
         "mission": route.mission,
         "method": route.method,
@@ -52,7 +93,7 @@ def plan_json(route: Route, greedy: Route, planner_s: float,
         "hover_s": sum(s.hover_s for s in route.stops),
         "planner_s": planner_s,
         "baseline": {"greedy": {**_summary(greedy), "gain_pct": gain_pct(route, greedy)}},
-        **({} if energy is None else {"flight_energy": energy.to_dict()}),
+        **energy_part,
     }
 
 

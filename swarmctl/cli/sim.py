@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Literal, NotRequired, TypedDict
 
 import click
 from rich.table import Table
@@ -13,6 +13,45 @@ from swarmctl.errors import UserError
 
 if TYPE_CHECKING:
     from vehicles_sim.swarm import Swarm
+
+
+class Home(TypedDict):
+    lat: float
+    lon: float
+    alt_m: float
+
+
+class ListeningVehicle(TypedDict):
+    sysid: int
+    listen: str
+    sends_to: list[str]
+    home: Home
+
+
+class Ready(TypedDict):
+    """`swarmctl sim --json`'s first line: the vehicles listen."""
+
+    event: Literal["ready"]
+    speedup: float
+    vehicles: list[ListeningVehicle]
+
+
+class FlownVehicle(TypedDict):
+    sysid: int
+    mode: str
+    distance_m: float
+    energy_j: float
+    battery_pct: float
+    failsafe: str | None
+    dropped_unsigned: NotRequired[int]
+
+
+class Stopped(TypedDict):
+    """`swarmctl sim --json`'s last line: what each vehicle flew."""
+
+    event: Literal["stopped"]
+    signed: bool
+    vehicles: list[FlownVehicle]
 
 
 @click.command("sim")
@@ -77,9 +116,9 @@ def sim(vehicles: int, speedup: float, home: str | None, spacing: float, offboar
         make_console(stderr=True).print(_flown_table(doc))
 
 
-def _ready_doc(swarm: Swarm, speedup: float) -> dict[str, Any]:
+def _ready_doc(swarm: Swarm, speedup: float) -> Ready:
     """The vehicles as they listen: what a ground station needs to reach each one."""
-    rows = []
+    rows: list[ListeningVehicle] = []
     for vehicle in swarm.vehicles:
         host, port = vehicle.address or ("?", 0)
         frame = vehicle.model.frame
@@ -90,7 +129,7 @@ def _ready_doc(swarm: Swarm, speedup: float) -> dict[str, Any]:
     return {"event": "ready", "speedup": speedup, "vehicles": rows}
 
 
-def _ready_table(doc: dict[str, Any]) -> Table:
+def _ready_table(doc: Ready) -> Table:
     table = Table(title=f"{len(doc['vehicles'])} simulated vehicles at {doc['speedup']:g}x "
                   "(Ctrl-C stops)")
     for column in ("sysid", "listens on", "sends to", "home lat", "home lon"):
@@ -101,12 +140,12 @@ def _ready_table(doc: dict[str, Any]) -> Table:
     return table
 
 
-def _flown_doc(swarm: Swarm, signed: bool) -> dict[str, Any]:
+def _flown_doc(swarm: Swarm, signed: bool) -> Stopped:
     """What each vehicle flew, read once the swarm stopped; with signing, the unsigned
     frames each one dropped."""
-    rows = []
+    rows: list[FlownVehicle] = []
     for r, vehicle in zip(swarm.reports(), swarm.vehicles, strict=True):
-        row = {"sysid": r.sysid, "mode": r.mode, "distance_m": round(r.distance_m, 2),
+        row: FlownVehicle = {"sysid": r.sysid, "mode": r.mode, "distance_m": round(r.distance_m, 2),
                "energy_j": round(r.energy_j, 1), "battery_pct": round(r.battery_pct, 2),
                "failsafe": r.failsafe}
         if signed:
@@ -115,7 +154,7 @@ def _flown_doc(swarm: Swarm, signed: bool) -> dict[str, Any]:
     return {"event": "stopped", "signed": signed, "vehicles": rows}
 
 
-def _flown_table(doc: dict[str, Any]) -> Table:
+def _flown_table(doc: Stopped) -> Table:
     table = Table(title="flown")
     signed = doc["signed"]
     for column in ("sysid", "mode", "distance m", "energy kJ", "battery %", "failsafe",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypedDict
 
 import click
 from rich.markup import escape
@@ -41,7 +41,19 @@ def validate(file: Path, as_json: bool) -> None:
         f"{summary['vehicles']} vehicles, planner {summary['planner']}", highlight=False)
 
 
-def _summary(file: Path, mission: Mission) -> dict[str, Any]:
+class Summary(TypedDict):
+    """`swarmctl validate --json`."""
+
+    file: str
+    valid: bool
+    mission: str
+    targets: int
+    task_gb: float
+    vehicles: int
+    planner: str
+
+
+def _summary(file: Path, mission: Mission) -> Summary:
     """What the one line says, as the `--json` object (docs/mission-files.md)."""
     return {"file": str(file), "valid": True, "mission": mission.name,
             "targets": len(mission.targets),
