@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +34,7 @@ class Section:
     title: str
     columns: dict[str, str]
     """Row key -> column header, in display order."""
-    rows: list[dict[str, Any]]
+    rows: Sequence[Mapping[str, Any]]
     notes: list[str] = field(default_factory=list)
 
 

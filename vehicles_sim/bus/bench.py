@@ -18,7 +18,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from vehicles_sim.bus.config import free_tcp_endpoint, peer_config
 
@@ -168,7 +168,7 @@ def measure_zenoh(sizes: list[int], rounds: int, round_bytes: int, pings: int) -
     return rows
 
 
-Payload = bytes | zenoh.ZBytes
+Payload: TypeAlias = "bytes | zenoh.ZBytes"
 
 
 def _sender(pub: zenoh.Publisher, make: Callable[[], Payload]) -> Callable[[], None]:

@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypedDict
 
 import torch
 import zenoh
@@ -188,8 +188,44 @@ class Splitter:
         self._sub.undeclare()
 
 
+class SplitRow(TypedDict):
+    """One row of the split table: the task whole here, or split over k followers."""
+
+    setup: str
+    followers: int
+    cuts: str
+    whole_ms: float
+    compute_ms: float
+    latency_ms: float
+    overhead_ms: float
+    overhead_pct: float
+    vs_whole_pct: float
+
+
+class StageRow(TypedDict):
+    """One stage of the profiled split (the leader's result last)."""
+
+    stage: str
+    in_mb: float
+    hop_ms: float
+    copy_ms: float
+    decode_ms: float
+    wait_ms: float
+    compute_ms: float | None
+
+
+class HotswapRow(TypedDict):
+    vehicles: int
+    pushes: int
+    swap_p50_ms: float
+    swap_max_ms: float
+    decisions: int
+    lost: int
+    mixed: int
+
+
 def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int, threads: int = 0,
-               warmup: int = 2) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+               warmup: int = 2) -> tuple[list[SplitRow], list[StageRow]]:
     """The split table and, for the 4-way split (else the largest k), where its time goes.
 
     Per k: whole-in-this-process latency, Σ stage compute (each stage timed inside its
@@ -203,7 +239,7 @@ def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int, threads: int 
 
 
 def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
-                warmup: int) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+                warmup: int) -> tuple[list[SplitRow], list[StageRow]]:
     from policies.models import build_model
 
     model = build_model(MODEL, SIZE, 0)
@@ -226,7 +262,7 @@ def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
     finally:
         splitter.close()
     base = _median(whole)
-    rows = [{"setup": "whole, in this process", "followers": 0, "cuts": "-",
+    rows: list[SplitRow] = [{"setup": "whole, in this process", "followers": 0, "cuts": "-",
              "whole_ms": base * 1e3, "compute_ms": base * 1e3, "latency_ms": base * 1e3,
              "overhead_ms": 0.0, "overhead_pct": 0.0, "vs_whole_pct": 0.0}]
     for k in counts:
@@ -242,7 +278,7 @@ def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
 
 
 def _profile_rows(runs: list[SplitRun], states: list[dict[str, torch.Tensor]],
-                  k: int) -> list[dict[str, Any]]:
+                  k: int) -> list[StageRow]:
     """Per stage (and the leader last): the hop into it, decode, hand-off and compute.
 
     hop: from the sender's compute end (the leader's submit for stage 1) to the frame's
@@ -251,7 +287,7 @@ def _profile_rows(runs: list[SplitRun], states: list[dict[str, torch.Tensor]],
     wait: decoded to the worker's start (the leader: to its main thread).
     """
     cuts, encoder = (0, *even_cuts(k)), ShmTensorEncoder()
-    rows = []
+    rows: list[StageRow] = []
     for j in range(k + 1):
         stage = j < k
 
@@ -292,7 +328,7 @@ def _checkpoint(directory: Path, n_uavs: int, obs: int, act: int, seed: int) -> 
     return directory
 
 
-def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
+def hotswap_rows(fleet: Fleet, rounds: int) -> list[HotswapRow]:
     """Push `rounds` versions to every follower and the leader while the leader decides."""
     import numpy as np
 
