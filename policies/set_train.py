@@ -17,6 +17,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -28,6 +29,9 @@ from policies.pipeline import Step, advance, lookahead, terminal_constants
 from policies.search import beam_search
 from policies.set_actor import ENTRY_FEATURES, SetConfig, TokenDiffusion, make_scorer, step_tokens
 from policies.torch_state import torch_settings
+
+if TYPE_CHECKING:
+    from policies.env.swarm_env import SwarmEnv
 
 MODELS = (("yolov5s", 640), ("yolov5s", 320), ("alexnet", 224), ("vgg16", 224))
 
@@ -76,7 +80,7 @@ def collect(spec: TeacherSpec, decisions: int, seed: int,
     random (seeded) from the spec's."""
     from policies.train import EnvSpec
 
-    envs: dict[tuple[int, str, int], object] = {}
+    envs: dict[tuple[int, str, int], SwarmEnv] = {}
     steps: list[tuple[np.ndarray, int]] = []
     combos = [(n, m) for n in spec.sizes for m in spec.models]
     rng = np.random.default_rng(seed)
@@ -86,8 +90,8 @@ def collect(spec: TeacherSpec, decisions: int, seed: int,
         if key not in envs:
             envs[key] = EnvSpec(n_uavs=n, model=model, input_size=size).make()
         env = envs[key]
-        env.reset(seed=train_seed(seed, k))  # type: ignore[attr-defined]
-        state = env.decision  # type: ignore[attr-defined]
+        env.reset(seed=train_seed(seed, k))
+        state = env.decision
         steps += list(teacher_steps(state, teacher(state, spec)))
         if on_decision is not None:
             on_decision(k)

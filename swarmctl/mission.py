@@ -206,9 +206,14 @@ class Mission(_Strict):
     def _enu(self) -> list[tuple[float, float, float]]:
         """(east, north, up) of every target in the origin's frame, at the origin's height."""
         o = self.origin
-        return [(t.east_m, t.north_m, 0.0) if t.east_m is not None and t.north_m is not None
-                else geodetic_to_enu(t.lat, t.lon, o.alt_m, o.lat, o.lon, o.alt_m)  # type: ignore[arg-type]
-                for t in self.targets]
+        out = []
+        for t in self.targets:
+            if t.east_m is not None and t.north_m is not None:
+                out.append((t.east_m, t.north_m, 0.0))
+            else:
+                assert t.lat is not None and t.lon is not None  # Target's own validator
+                out.append(geodetic_to_enu(t.lat, t.lon, o.alt_m, o.lat, o.lon, o.alt_m))
+        return out
 
     def target_positions(self) -> list[tuple[float, float]]:
         """(east_m, north_m) of every target, in file order."""

@@ -7,6 +7,8 @@ Integers make round trips through files and the wire exact; `lat`/`lon` give deg
 
 from __future__ import annotations
 
+from typing import TypedDict, Unpack
+
 from pymavlink.dialects.v20 import common as mavlink
 
 from vehicles_sim.mission import MissionItem as MissionItem  # re-exported for the builder
@@ -26,8 +28,21 @@ def to_deg_e7(deg: float) -> int:
     return round(deg * DEG_E7)
 
 
+class ItemFields(TypedDict, total=False):
+    """`MissionItem`'s fields besides the position, for `item_at`."""
+
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    mission_type: int
+
+
 def item_at(seq: int, command: int, lat: float, lon: float, alt_m: float,
-            frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, **fields: float | int) -> MissionItem:
+            frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            **fields: Unpack[ItemFields]) -> MissionItem:
     """An item at (lat, lon) in degrees, `alt_m` above home."""
     return MissionItem(seq=seq, frame=frame, command=command, x=to_deg_e7(lat),
-                       y=to_deg_e7(lon), z=alt_m, **fields)  # type: ignore[arg-type]
+                       y=to_deg_e7(lon), z=alt_m, **fields)

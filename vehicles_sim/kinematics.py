@@ -56,9 +56,12 @@ def move_toward(position: Vec3, target: Vec3, dt: float, limits: Limits,
         return Step(position, 0.0, True, (0.0, 0.0, 0.0))
     fraction = 1.0 - radius / distance
     needed = travel_time(delta, limits) * fraction
-    velocity = tuple(d * fraction / needed for d in delta)
+    velocity = (delta[0] * fraction / needed, delta[1] * fraction / needed,
+                delta[2] * fraction / needed)
     if needed <= dt:
-        end = tuple(p + d * fraction for p, d in zip(position, delta, strict=True))
-        return Step(end, needed, True, velocity)  # type: ignore[arg-type]
-    end = tuple(p + v * dt for p, v in zip(position, velocity, strict=True))
-    return Step(end, dt, False, velocity)  # type: ignore[arg-type]
+        end = (position[0] + delta[0] * fraction, position[1] + delta[1] * fraction,
+               position[2] + delta[2] * fraction)
+        return Step(end, needed, True, velocity)
+    end = (position[0] + velocity[0] * dt, position[1] + velocity[1] * dt,
+           position[2] + velocity[2] * dt)
+    return Step(end, dt, False, velocity)
