@@ -20,14 +20,14 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from policies.actors import ActorKind, make_actor
+from policies.actors import ActorKind, DiffusionActor, make_actor
+from policies.diffusion import Diffusion
 from policies.env.decision import DecisionState
 from policies.pipeline import context_dim
 from policies.replay import Batch, StepBatch
@@ -294,8 +294,10 @@ class MADDPG:
         x_0 = 2.0 * F.one_hot(expert, self.n_actions).float() - 1.0
         return self._diffusion().denoising_loss(x_0, obs)
 
-    def _diffusion(self) -> Any:
-        return self.actor.diffusion  # type: ignore[union-attr]
+    def _diffusion(self) -> Diffusion:
+        """The diffusion model of the actor (only called where `config.actor` is one)."""
+        assert isinstance(self.actor, DiffusionActor)
+        return self.actor.diffusion
 
     def modules(self) -> dict[str, nn.Module]:
         out = {"actor": self.actor, "critic": self.critic, "target_critic": self.target_critic}

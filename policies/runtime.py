@@ -9,7 +9,7 @@ action with either decoder (`independent`: every agent's arg-max; `pipeline`:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import torch
@@ -17,6 +17,7 @@ from torch import Tensor, nn
 
 from policies.env.decision import DecisionState
 from policies.pipeline import decode
+from policies.policy import DecisionSource
 
 Decoder = Literal["independent", "pipeline"]
 
@@ -61,13 +62,13 @@ class ActorPolicy:
     swarm's policy) cannot decide with it."""
 
     def __init__(self, actor: nn.Module, agents: Sequence[str], decoder: Decoder = "independent",
-                 env: Any = None):
+                 env: DecisionSource | None = None):
         self.actor = actor.eval()
         self.agents = list(agents)
         self.decoder = decoder
         self.env = env
 
-    def bound(self, env: Any) -> ActorPolicy:
+    def bound(self, env: DecisionSource) -> ActorPolicy:
         """The same actor deciding in `env`'s decisions."""
         return ActorPolicy(self.actor, self.agents, self.decoder, env)
 

@@ -26,8 +26,9 @@ ROOMS_FORBIDDEN = {
     "flight": {"dnn", "bench", "cli", "view"},
     "dnn": {"bench", "cli", "view"},
 }
-"""swarmctl's rooms, and the rooms each may not import (lazily neither): the data flow runs
-mission -> flight -> dnn; the benches and the command line sit over all of them."""
+"""swarmctl's rooms, and the rooms each may not import (lazily neither; for annotations only,
+under TYPE_CHECKING, they may): the data flow runs mission -> flight -> dnn; the benches and
+the command line sit over all of them."""
 ACYCLIC = ("swarmctl", "vehicles_sim")
 
 
@@ -47,12 +48,23 @@ def module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+def _type_only(tree: ast.AST) -> set[int]:
+    """ids of the nodes under `if TYPE_CHECKING:`: imports for annotations only."""
+    return {id(inner) for node in ast.walk(tree) if isinstance(node, ast.If)
+            and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
+            for stmt in node.body for inner in ast.walk(stmt)}
+
+
 def imported_modules(path: Path) -> set[str]:
-    """Every dotted name an import in the file names, inside functions too: `from a.b import
-    c` names both `a.b` and `a.b.c` (c may be a module)."""
+    """Every dotted name an import in the file names, inside functions too (but not under
+    `if TYPE_CHECKING:`, which never runs): `from a.b import c` names both `a.b` and `a.b.c`
+    (c may be a module)."""
     tree = ast.parse(path.read_text(), filename=str(path))
+    type_only = _type_only(tree)
     found: set[str] = set()
     for node in ast.walk(tree):
+        if id(node) in type_only:
+            continue
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from rich.console import Console
@@ -16,6 +16,9 @@ from rich.table import Table
 
 from swarmctl.console import make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    from swarmctl.bench.bus_fleet import Fleet
 
 CODEC_SIZES = (64 << 10, 1 << 20, 8 << 20)
 CODEC_TARGET = 0.15
@@ -31,7 +34,7 @@ class Section:
     title: str
     columns: dict[str, str]
     """Row key -> column header, in display order."""
-    rows: list[dict[str, Any]]
+    rows: Sequence[Mapping[str, Any]]
     notes: list[str] = field(default_factory=list)
 
 
@@ -78,7 +81,7 @@ HOTSWAP_TARGET_MS = 200.0
 
 
 @contextmanager
-def _fleet(n: int, threads: int = 0) -> Iterator[Any]:
+def _fleet(n: int, threads: int = 0) -> Iterator[Fleet]:
     """`n` follower processes with policy agents, keyed with the bench's own key."""
     from swarmctl.bench.bus_fleet import KEY, Fleet
 
@@ -152,7 +155,7 @@ SECTIONS: dict[str, Callable[[BenchOptions], list[Section]]] = {
 """The bench's tables by name."""
 
 
-def _cell(key: str, value: Any) -> str:
+def _cell(key: str, value: object) -> str:
     if key == "vs_raw_zenoh":
         return f"{value:+.1%}"
     if value is None:

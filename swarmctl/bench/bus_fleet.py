@@ -22,11 +22,13 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, TypedDict
 
 import torch
+import zenoh
 
 from policies.env.assignment import Assignment
+from policies.policy import Policy
 from policies.profile import load_profile
 from policies.torch_state import torch_settings
 from swarmctl.dnn.submit import Submitter
@@ -45,6 +47,9 @@ from vehicles_sim.bus.session import (
 from vehicles_sim.bus.shm import ShmTensorEncoder
 from vehicles_sim.compute.vehicle_compute import DnnSpec
 
+if TYPE_CHECKING:
+    from policies.models import SplitModel
+
 RUN = "bench"
 MODEL, SIZE = "yolov5s", 640
 KEY = b"swarmctl bench bus hot-swap key"
@@ -57,7 +62,8 @@ same process and turned their wake-ups into seconds-long tails."""
 def even_cuts(n_stages: int) -> tuple[int, ...]:
     """Stage ends that give each of `n_stages` stages about the same FLOPs."""
     flops = [b.flops for b in load_profile(MODEL, SIZE).blocks]
-    total, cum, cuts = sum(flops), 0.0, []
+    total, cum = sum(flops), 0.0
+    cuts: list[int] = []
     for j, f in enumerate(flops[:-1], start=1):
         cum += f
         if len(cuts) < n_stages - 1 and cum >= total * (len(cuts) + 1) / n_stages:
@@ -145,13 +151,13 @@ def copy_cost_s(encoder: ShmTensorEncoder, frame: TensorFrame, reps: int = 5) ->
 class Splitter:
     """Runs one YOLOv5s task over followers 1..k from the fleet's hub and times it."""
 
-    def __init__(self, fleet: Fleet, image: torch.Tensor, model: Any):
+    def __init__(self, fleet: Fleet, image: torch.Tensor, model: SplitModel):
         self._model, self._state = model, model.initial_state(image)
         self._got: queue.Queue[tuple[TensorFrame, float, float]] = queue.Queue()
         self._sub = declare_subscriber(fleet.session, keys.result(RUN, 0), self._on_result)
         self._submitter = Submitter(fleet.session)
 
-    def _on_result(self, sample: Any) -> None:
+    def _on_result(self, sample: zenoh.Sample) -> None:
         arrived = time.time()
         frame = decode_tensors(sample.payload.to_bytes())
         self._got.put((frame, arrived, time.time()))
@@ -182,8 +188,44 @@ class Splitter:
         self._sub.undeclare()
 
 
+class SplitRow(TypedDict):
+    """One row of the split table: the task whole here, or split over k followers."""
+
+    setup: str
+    followers: int
+    cuts: str
+    whole_ms: float
+    compute_ms: float
+    latency_ms: float
+    overhead_ms: float
+    overhead_pct: float
+    vs_whole_pct: float
+
+
+class StageRow(TypedDict):
+    """One stage of the profiled split (the leader's result last)."""
+
+    stage: str
+    in_mb: float
+    hop_ms: float
+    copy_ms: float
+    decode_ms: float
+    wait_ms: float
+    compute_ms: float | None
+
+
+class HotswapRow(TypedDict):
+    vehicles: int
+    pushes: int
+    swap_p50_ms: float
+    swap_max_ms: float
+    decisions: int
+    lost: int
+    mixed: int
+
+
 def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int, threads: int = 0,
-               warmup: int = 2) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+               warmup: int = 2) -> tuple[list[SplitRow], list[StageRow]]:
     """The split table and, for the 4-way split (else the largest k), where its time goes.
 
     Per k: whole-in-this-process latency, Σ stage compute (each stage timed inside its
@@ -197,7 +239,7 @@ def split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int, threads: int 
 
 
 def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
-                warmup: int) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+                warmup: int) -> tuple[list[SplitRow], list[StageRow]]:
     from policies.models import build_model
 
     model = build_model(MODEL, SIZE, 0)
@@ -220,7 +262,7 @@ def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
     finally:
         splitter.close()
     base = _median(whole)
-    rows = [{"setup": "whole, in this process", "followers": 0, "cuts": "-",
+    rows: list[SplitRow] = [{"setup": "whole, in this process", "followers": 0, "cuts": "-",
              "whole_ms": base * 1e3, "compute_ms": base * 1e3, "latency_ms": base * 1e3,
              "overhead_ms": 0.0, "overhead_pct": 0.0, "vs_whole_pct": 0.0}]
     for k in counts:
@@ -236,7 +278,7 @@ def _split_rows(fleet: Fleet, counts: tuple[int, ...], rounds: int,
 
 
 def _profile_rows(runs: list[SplitRun], states: list[dict[str, torch.Tensor]],
-                  k: int) -> list[dict[str, Any]]:
+                  k: int) -> list[StageRow]:
     """Per stage (and the leader last): the hop into it, decode, hand-off and compute.
 
     hop: from the sender's compute end (the leader's submit for stage 1) to the frame's
@@ -245,7 +287,7 @@ def _profile_rows(runs: list[SplitRun], states: list[dict[str, torch.Tensor]],
     wait: decoded to the worker's start (the leader: to its main thread).
     """
     cuts, encoder = (0, *even_cuts(k)), ShmTensorEncoder()
-    rows = []
+    rows: list[StageRow] = []
     for j in range(k + 1):
         stage = j < k
 
@@ -285,7 +327,7 @@ def _checkpoint(directory: Path, n_uavs: int, obs: int, act: int, seed: int) -> 
     return directory
 
 
-def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
+def hotswap_rows(fleet: Fleet, rounds: int) -> list[HotswapRow]:
     """Push `rounds` versions to every follower and the leader while the leader decides."""
     import numpy as np
 
@@ -296,14 +338,14 @@ def hotswap_rows(fleet: Fleet, rounds: int) -> list[dict[str, Any]]:
     n = len(fleet.procs) + 1
     spec = DnnSpec(RUN, n, MODEL, SIZE)
     (obs_shape, act_shape) = spec.shapes
-    built: dict[int, Any] = {}
+    built: dict[int, Policy] = {}
 
-    def build(weights: bytes, architecture: str) -> Any:
+    def build(weights: bytes, architecture: str) -> Policy:
         policy = policy_from_weights(weights, architecture)
         built[len(built) + 1] = policy
         return policy
 
-    slot: PolicySlot[Any] = PolicySlot(0, None)
+    slot: PolicySlot[Policy | None] = PolicySlot(0, None)
     agent = PolicyAgent(fleet.session, RUN, 0, slot, KEY, obs_shape, act_shape, build)
     pusher = Pusher(fleet.session, RUN)
     discover(fleet.session, RUN, count=n)

@@ -6,13 +6,16 @@ import asyncio
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 import click
 from rich.table import Table
 
 from swarmctl.console import make_console
 from swarmctl.errors import UserError
+
+if TYPE_CHECKING:
+    from swarmctl.flight.report import Report
 
 BENCH_MISSION = Path("missions/paper-w50.yaml")
 BENCH_SPEEDUPS = (50.0, 100.0, 200.0)
@@ -21,7 +24,23 @@ BENCH_BATTERY_WH = 2000.0
 FAITHFUL_PCT = 2.0
 
 
-def _bench_row(report: dict[str, Any], wall_s: float) -> dict[str, Any]:
+class BenchRow(TypedDict):
+    """One speed-up of `swarmctl bench run` (a row of its table and its JSON)."""
+
+    speedup: float | None
+    completed: int
+    vehicles: int
+    wall_s: float
+    sim_s: float | None
+    upload_s: float
+    planned_km: float
+    flown_km: float
+    flown_over_planned: float | None
+    sim_vs_slowest_pct: NotRequired[float | None]
+    faithful: NotRequired[bool]
+
+
+def _bench_row(report: Report, wall_s: float) -> BenchRow:
     vehicles = report["vehicles"].values()
     return {
         "speedup": report["speedup"],
@@ -61,7 +80,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
         raise UserError("--speedups: each must be within [1, 200]")
     mission = load_mission(mission_file)
     route = plan(mission)
-    rows = []
+    rows: list[BenchRow] = []
     with make_console(stderr=True).status("flying") as status:
         for factor in factors:
             status.update(f"{mission.name} at speed-up {factor:g}")
@@ -78,7 +97,7 @@ def bench_run(mission_file: Path, speedups: str, as_json: bool) -> None:
             and abs(row["flown_over_planned"] - 1.0) * 100 <= FAITHFUL_PCT
             and row["sim_vs_slowest_pct"] is not None
             and abs(row["sim_vs_slowest_pct"]) <= FAITHFUL_PCT)
-    faithful = [r["speedup"] for r in rows if r["faithful"]]
+    faithful = [r["speedup"] for r in rows if r["faithful"] and r["speedup"] is not None]
     best = max(faithful) if faithful else None
     if as_json:
         click.echo(json.dumps({"mission": mission.name, "rows": rows,

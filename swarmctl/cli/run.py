@@ -9,7 +9,8 @@ import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import IO, TYPE_CHECKING
 
 import click
 from rich.console import Console
@@ -18,8 +19,18 @@ from rich.markup import escape
 from swarmctl.console import echo_json, make_console
 from swarmctl.errors import UserError
 
+if TYPE_CHECKING:  # the command's imports are lazy, to keep `swarmctl --help` fast
+    from swarmctl.dnn.nodes import NodesRequest
+    from swarmctl.dnn.setup import DnnRun
+    from swarmctl.flight.controller import Controller, FlightRecord
+    from swarmctl.flight.report import Report
+    from swarmctl.flight.run import RunOptions
+    from swarmctl.mission.files import Mission
+    from swarmctl.mission.route import Route
+    from swarmctl.view.live import BrowserView
 
-def _route(mission: Any, route_file: Path | None) -> Any:
+
+def _route(mission: Mission, route_file: Path | None) -> Route:
     from swarmctl.mission.plan_files import import_route
     from swarmctl.planner.routes import plan
 
@@ -30,7 +41,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 OUT_LOCK = ".swarmctl-run.lock"
 
 
-def _hold_out_dir(out: Path) -> Any:
+def _hold_out_dir(out: Path) -> IO[str]:
     """An exclusive lock on `out` for this run (flock on a file in it, released when the
     process ends however it ends): a second run on the same --out is refused instead of
     both writing the same report."""
@@ -51,22 +62,27 @@ def _hold_out_dir(out: Path) -> Any:
     return fh
 
 
-def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+def _terminate_as_interrupt(signum: int, frame: FrameType | None) -> None:
     """SIGTERM outside the flight (planning, starting vehicles): unwind as Ctrl-C does, so
     the vehicle processes are stopped on the way out instead of left behind."""
     raise KeyboardInterrupt
 
 
-async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any = None,
-               web_view: str | None = None) -> Any:
+async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Console, out: Path,
+               dnn: DnnRun | None = None, web_view: str | None = None) -> FlightRecord:
     """Fly with the live view; the first Ctrl-C sends everyone home, the second gives up.
 
     With a DNN stage, every vehicle must be on the bus before the flight starts, and the
-    stage's summary joins the record. `web_view` ([HOST:]PORT) also serves the browser
-    view (swarmctl.view) on this loop until the flight ends."""
+    stage's summary joins the record. The browser view's snapshot is kept in OUT/live.json
+    while the flight runs (`swarmctl view OUT --attach`); `web_view` ([HOST:]PORT) also
+    serves the view (swarmctl.view) on this loop until the flight ends."""
+    from swarmctl.flight.controller import TargetHook
     from swarmctl.flight.live_view import LiveView
     from swarmctl.flight.run import execute
+    from swarmctl.view.live import LiveSource
+    from swarmctl.view.live_file import LIVE_FILE, LiveFileWriter
 
+    stage = dnn.stage if dnn is not None else None
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     main = asyncio.current_task()
@@ -86,38 +102,45 @@ async def _fly(mission: Any, route: Any, opts: Any, console: Console, dnn: Any =
                 view.refresh()
             await asyncio.sleep(0.25)
 
-    web: Any = None
+    web: BrowserView | None = None
+    source = LiveSource(stage)
+    live_file = LiveFileWriter(source, out / LIVE_FILE)
+    (out / LIVE_FILE).unlink(missing_ok=True)  # an earlier run's, ended: not this one
 
-    def ready(controller: Any) -> None:
-        if web is not None:
-            web.follow(controller.record)
+    def ready(controller: Controller) -> None:
+        source.record = controller.record
         view = LiveView(controller.record, console)
         view.__enter__()
         controller.notify = view.line
-        if dnn is not None:  # the stage's own lines (a vehicle left, a task lost) too
-            dnn.stage.notify = view.line
+        if stage is not None:  # the stage's own lines (a vehicle left, a task lost) too
+            stage.notify = view.line
         views.append(view)
 
     refresher = loop.create_task(refresh())
+    writer = loop.create_task(live_file.run())
     try:
         if web_view is not None:
             from swarmctl.view.live import open_live_view
 
-            web = await open_live_view(web_view, dnn.stage if dnn is not None else None)
+            web = await open_live_view(web_view, source)
             console.print(f"view: {web.url}", highlight=False, markup=False)
-        hooks = []
-        if dnn is not None:
+        hooks: list[TargetHook] = []
+        if stage is not None:
             try:
-                await dnn.stage.wait_ready()
+                await stage.wait_ready()
             except TimeoutError as exc:
                 raise UserError(f"DNN stage: {exc}") from None
-            hooks.append(dnn.stage.on_target)
+            hooks.append(stage.on_target)
         record = await execute(mission, route, opts, hooks=hooks, stop=stop,
                                controller_ready=ready)
-        if dnn is not None:
-            record.dnn = dnn.stage.summary()
+        if stage is not None:
+            record.dnn = stage.summary()
         return record
     finally:
+        source.ended = True
+        writer.cancel()
+        with contextlib.suppress(OSError):
+            live_file.write()  # the last snapshot, marked ended
         if web is not None:
             await web.close()
         refresher.cancel()
@@ -272,7 +295,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
             if processes:
                 opts = stack.enter_context(_vehicle_processes(mission, opts, stage,
                                                               signing_key, ready_timeout))
-            record = asyncio.run(_fly(mission, route, opts, console, stage, web_view))
+            record = asyncio.run(_fly(mission, route, opts, console, out, stage, web_view))
         report = write_outputs(out, record, speedup)
         _print_summary(console, mission.name, report, out)
         if as_json:
@@ -283,7 +306,7 @@ def run_cmd(file: Path, speedup: float, out: Path, attach: bool, base_port: int 
         raise click.exceptions.Exit(report["outcome"]["exit_code"])
 
 
-def _print_summary(console: Console, name: str, report: dict[str, Any], out: Path) -> None:
+def _print_summary(console: Console, name: str, report: Report, out: Path) -> None:
     """The run's closing lines: flight, DNN tasks, where the outputs are (user text is not
     markup)."""
     done = sum(v["status"] == "completed" for v in report["vehicles"].values())
@@ -321,7 +344,8 @@ def _print_summary(console: Console, name: str, report: dict[str, Any], out: Pat
                   markup=False)
 
 
-def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]:
+def _nodes_request(mission: Mission, opts: RunOptions, timeout_s: float
+                   ) -> tuple[RunOptions, NodesRequest]:
     """`--nodes`: the controller listens as `--attach` does, on free ports unless pinned,
     and the join tells every vehicle where (`swarmctl.dnn.nodes`)."""
     from dataclasses import replace
@@ -338,8 +362,9 @@ def _nodes_request(mission: Any, opts: Any, timeout_s: float) -> tuple[Any, Any]
 
 
 @contextlib.contextmanager
-def _vehicle_processes(mission: Any, opts: Any, dnn: Any, signing_key: Path | None,
-                       ready_timeout: float | None) -> Iterator[Any]:
+def _vehicle_processes(mission: Mission, opts: RunOptions, dnn: DnnRun | None,
+                       signing_key: Path | None, ready_timeout: float | None
+                       ) -> Iterator[RunOptions]:
     """Start one process per vehicle (`swarmctl.flight.processes`); yield the options that attach
     to them, on the ports picked once every vehicle was up."""
     from dataclasses import replace

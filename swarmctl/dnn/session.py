@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import re
 import secrets
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmctl.errors import UserError
 from swarmctl.mission.files import Mission
+
+if TYPE_CHECKING:
+    import zenoh
 
 
 def run_name(mission: Mission) -> str:
@@ -19,7 +22,7 @@ def run_name(mission: Mission) -> str:
     return f"{base}-{secrets.token_hex(4)}"
 
 
-def open_bus(config: dict[str, Any], endpoint: str) -> Any:
+def open_bus(config: dict[str, Any], endpoint: str) -> zenoh.Session:
     """The run's zenoh session; a UserError when the router cannot be reached or refuses."""
     import zenoh
 

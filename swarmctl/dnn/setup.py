@@ -16,7 +16,7 @@ import json
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from swarmctl.dnn.nodes import NodesRequest
 from swarmctl.dnn.session import open_bus, run_name
@@ -25,6 +25,12 @@ from swarmctl.dnn.tasks import TaskStream
 from swarmctl.errors import UserError
 from swarmctl.mission.files import Mission
 from swarmctl.mission.route import Route
+
+if TYPE_CHECKING:
+    from policies.env.swarm_env import SwarmEnv
+    from policies.policy import Policy
+    from swarmctl.dnn.nodes import JoinedNodes
+    from vehicles_sim.bus.auth import BusCredentials
 
 DEFAULT_POLICY = "auto"
 """The policy a run decides with: the shipped GDM-MADDPG policy trained for this swarm (its N
@@ -61,7 +67,7 @@ def shipped_policy_for(n_uavs: int, model: str, input_size: int) -> str | None:
 
 @dataclass(frozen=True)
 class PolicyChoice:
-    policy: Any
+    policy: Policy
     name: str
     not_learned: str | None = None
     """Why the run decides without a learned policy; None when it uses one."""
@@ -76,7 +82,7 @@ def _fixed_size_shipped() -> list[str]:
                   if not is_set_policy(p.parent))
 
 
-def make_policy(name: str, env: Any) -> PolicyChoice:
+def make_policy(name: str, env: SwarmEnv) -> PolicyChoice:
     """A baseline by name (it reads the env's exact state), `auto`, or a checkpoint, refused
     with a clear message when it was trained for another swarm."""
     from policies.baselines import BASELINES
@@ -157,10 +163,10 @@ class DnnRun:
         self.hub = ""
         self.not_learned: str | None = None
         """Why the run decides without a learned policy, once entered (None: it uses one)."""
-        self.credentials: Any = None
+        self.credentials: BusCredentials | None = None
         """The run's `BusCredentials` (None: a router run without them, unauthenticated)."""
-        self.nodes: Any = None
-        """The `swarmctl node` vehicles flown (`flight.nodes.JoinedNodes`), with --nodes."""
+        self.nodes: JoinedNodes | None = None
+        """The `swarmctl node` vehicles flown (`swarmctl.dnn.nodes.JoinedNodes`), with --nodes."""
 
     def __enter__(self) -> DnnRun:
         try:

@@ -13,7 +13,6 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from swarmctl.errors import UserError
 from swarmctl.flight.controller import (
@@ -24,7 +23,7 @@ from swarmctl.flight.controller import (
     TargetHook,
 )
 from swarmctl.flight.preflight import Expected
-from swarmctl.flight.report import build_report
+from swarmctl.flight.report import Report, build_report
 from swarmctl.mission.builder import build_missions, hold_time_s
 from swarmctl.mission.files import Mission
 from swarmctl.mission.flight_energy import flight_energy
@@ -134,7 +133,7 @@ async def execute(mission: Mission, route: Route, opts: RunOptions,
             swarm.stop()
 
 
-def write_outputs(out: Path, record: FlightRecord, speedup: float) -> dict[str, Any]:
+def write_outputs(out: Path, record: FlightRecord, speedup: float) -> Report:
     """report.json and flight.png into `out` (the tlog was written during the flight)."""
     from swarmctl.atomic import replace_atomically
     from swarmctl.flight.plot import write_flight_png

@@ -9,8 +9,9 @@ from __future__ import annotations
 import json
 import math
 import stat
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import (
@@ -21,6 +22,7 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic_core import ErrorDetails
 
 from swarmctl.errors import MissionFileError
 from swarmctl.mission.geo import geodetic_to_enu
@@ -204,9 +206,14 @@ class Mission(_Strict):
     def _enu(self) -> list[tuple[float, float, float]]:
         """(east, north, up) of every target in the origin's frame, at the origin's height."""
         o = self.origin
-        return [(t.east_m, t.north_m, 0.0) if t.east_m is not None and t.north_m is not None
-                else geodetic_to_enu(t.lat, t.lon, o.alt_m, o.lat, o.lon, o.alt_m)  # type: ignore[arg-type]
-                for t in self.targets]
+        out = []
+        for t in self.targets:
+            if t.east_m is not None and t.north_m is not None:
+                out.append((t.east_m, t.north_m, 0.0))
+            else:
+                assert t.lat is not None and t.lon is not None  # Target's own validator
+                out.append(geodetic_to_enu(t.lat, t.lon, o.alt_m, o.lat, o.lon, o.alt_m))
+        return out
 
     def target_positions(self) -> list[tuple[float, float]]:
         """(east_m, north_m) of every target, in file order."""
@@ -316,7 +323,7 @@ def parse_mission(raw: bytes | str, name: str = "<mission>") -> Mission:
         raise MissionFileError(name, _message(err), field=field, line=_line_of(node, loc)) from None
 
 
-def _dotted(loc: tuple[Any, ...]) -> str:
+def _dotted(loc: tuple[int | str, ...]) -> str:
     out = ""
     for part in loc:
         if isinstance(part, int):
@@ -326,7 +333,7 @@ def _dotted(loc: tuple[Any, ...]) -> str:
     return out
 
 
-def _message(err: dict[str, Any]) -> str:
+def _message(err: ErrorDetails) -> str:
     msg = str(err["msg"])
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
@@ -340,7 +347,7 @@ def _message(err: dict[str, Any]) -> str:
     return msg
 
 
-def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
+def _line_of(node: yaml.Node | None, loc: tuple[int | str, ...]) -> int | None:
     """1-based line of the deepest YAML node along `loc` (the field, or its parent if missing)."""
     if node is None:
         return None
@@ -362,7 +369,7 @@ def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
     return line
 
 
-def _flow(values: dict[str, Any]) -> str:
+def _flow(values: Mapping[str, object]) -> str:
     parts = []
     for key, value in values.items():
         text = json.dumps(value) if isinstance(value, str) else repr(value)

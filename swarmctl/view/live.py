@@ -1,13 +1,16 @@
-"""`swarmctl run --view`: the flight being flown, as the view's snapshot source."""
+"""`swarmctl run`: the flight being flown, as the snapshot source of `--view` and live.json."""
 
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmctl.flight.controller import FlightRecord
 from swarmctl.view.server import ViewServer, parse_address
 from swarmctl.view.snapshot import RunState, snapshot
+
+if TYPE_CHECKING:
+    from swarmctl.dnn.stage import DnnStage
 
 
 class LiveSource:
@@ -16,7 +19,7 @@ class LiveSource:
     Reads the same objects the terminal table reads, on the same loop, so nothing is copied
     and the flight is never waited for."""
 
-    def __init__(self, stage: Any = None):
+    def __init__(self, stage: DnnStage | None = None):
         self.stage = stage
         """The run's `DnnStage`, or None without a DNN stage."""
         self.record: FlightRecord | None = None
@@ -32,7 +35,7 @@ class LiveSource:
 
 
 class BrowserView:
-    """The served view of one flight: `follow` the controller's record, `close` at the end."""
+    """The served view of one flight; `close` at the end."""
 
     def __init__(self, server: ViewServer, source: LiveSource):
         self.server, self.source = server, source
@@ -41,18 +44,14 @@ class BrowserView:
     def url(self) -> str:
         return self.server.url
 
-    def follow(self, record: FlightRecord) -> None:
-        self.source.record = record
-
     async def close(self) -> None:
         """The pages keep the last snapshot, marked ended."""
         self.source.ended = True
         await self.server.close()
 
 
-async def open_live_view(address: str, stage: Any = None) -> BrowserView:
+async def open_live_view(address: str, source: LiveSource) -> BrowserView:
     """Listen on `address` ([HOST:]PORT, loopback unless a host is named) before the flight,
     so a taken port fails the run before anything flies."""
-    source = LiveSource(stage)
     host, port = parse_address(address)
     return BrowserView(await ViewServer(source, host, port).start(), source)

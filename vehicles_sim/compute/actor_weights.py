@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any
 
 from safetensors.torch import load
 
@@ -19,7 +18,7 @@ from policies.checkpoint import (
     PolicyMeta,
     build_actor,
 )
-from policies.policy import Policy
+from policies.policy import AgentDecisionSource, Policy
 from policies.runtime import ActorPolicy
 from policies.set_actor import KIND as SET_KIND
 from policies.set_actor import (
@@ -42,7 +41,7 @@ def _metadata(data: bytes) -> dict[str, str]:
 
 
 def policy_from_weights(data: bytes, architecture: str | None = None, *,
-                        env: Any = None) -> Policy:
+                        env: AgentDecisionSource | None = None) -> Policy:
     """Rebuild the actor a checkpoint described and load its weights (verified bytes only).
 
     `architecture` is what the signed message declared: weights that describe another
@@ -62,6 +61,6 @@ def policy_from_weights(data: bytes, architecture: str | None = None, *,
     if architecture is not None and meta.config.actor != architecture:
         raise ValueError(f"the message declares a {architecture!r} actor, its weights "
                          f"describe a {meta.config.actor!r} one")
-    actor = build_actor(meta)
-    actor.load_state_dict(load(data))
-    return ActorPolicy(actor, meta.agents, meta.config.decoder, env)
+    network = build_actor(meta)
+    network.load_state_dict(load(data))
+    return ActorPolicy(network, meta.agents, meta.config.decoder, env)
