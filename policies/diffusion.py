@@ -72,8 +72,8 @@ class EpsilonNet(nn.Module):
 
     Hidden layers follow the paper's actor (256, 256, action dim); the step enters through a
     sinusoidal embedding passed through a small MLP, as in DDPM. SiLU, not Diffusion-QL's
-    Mish: the two curves differ by < 0.05 everywhere, and Mish costs 12x a SiLU on the CPU,
-    which made it 40 % of a training update.
+    Mish: the two curves differ by < 0.05 everywhere, and Mish is far costlier on the CPU
+    (docs/learning.md, "Choices, and why").
 
     The first layer acts on [x_t, g, emb(t)], so it splits into three products. `condition`
     computes g's share once per chain and `step_share` t's share once per step of the chain;
@@ -120,8 +120,8 @@ class EpsilonNet(nn.Module):
 
     def chain_tensors(self) -> tuple[Tensor, ...]:
         """Every tensor `step_share`, `layers` and `condition` read: what a cached chain
-        depends on. Listed rather than walked with `parameters()`, which costs ~0.1 ms a
-        decision."""
+        depends on. Listed rather than walked with `parameters()`, which is slow enough to
+        show in a decision's time."""
         t_in, t_out = _linears(self.t_mlp)
         first, hidden, out = _linears(self.net)
         return (t_in.weight, t_in.bias, t_out.weight, t_out.bias, first.weight, first.bias,

@@ -6,13 +6,9 @@ distribution, and the oracle's answer in it is the same pipeline with its UAVs r
 does not depend on the numbers). The actor, though, reads the swarm as a vector in UAV order
 and its own row by a one-hot index: without help it has to learn each follower's slot of that
 vector separately, from the few states where that follower mattered. A relabelled copy of an
-expert step costs a gather, and the oracle's ~12 ms per label is most of a rollout.
-
-Measured on the policy trained without it, 200 states along the oracle's own trajectories:
-96.6 % of the oracle's utility on the training episodes' states, 90.9 % on held-out ones.
-The actor generalised worse than it fitted, which is what more data of the same kind
-addresses; with relabelling the default policy went from 94.4 to 96.5 % of the oracle on
-`swarmctl eval`'s states (docs/learning.md).
+expert step costs a gather, where an oracle label is most of a rollout's cost. The policy
+trained without it generalised worse than it fitted, which is what more data of the same
+kind addresses (the measurements: docs/learning.md, "Choices, and why").
 """
 
 from __future__ import annotations

@@ -156,9 +156,8 @@ class _Scorer(nn.Module):
     encoded alone (phi), and the encodings' max and mean over the step's moves are set
     beside each one's own. Pooling keeps the scorer equivariant to the moves' (and so the
     followers') order and its cost linear in their number; the context is what a move's
-    worth relative to the rest is read from (training accuracy on the teacher's moves 90.3
-    against 89.7 % without it, and 0.4 points more of the gap closed at N = 9 on the
-    tuning seed 41). `valid` marks the real tokens of zero-padded batches."""
+    worth relative to the rest is read from (docs/learning.md, second round). `valid` marks
+    the real tokens of zero-padded batches."""
 
     def __init__(self, hidden: int, prior_estimate: int) -> None:
         super().__init__()

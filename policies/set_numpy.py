@@ -1,8 +1,7 @@
 """The set scorers' forward pass in numpy, for decisions.
 
 A decision scores a few dozen to 128 tokens per pipeline step through a network of five
-small products. Through torch, each operator's dispatch costs more than its arithmetic (a
-step's forward pass measured 0.16-0.17 ms for 32 tokens at N = 32, most of it overhead); the
+small products. Through torch, each operator's dispatch costs more than its arithmetic; the
 same products in numpy cost a fraction of that (docs/learning.md, "Fifth round"). Training
 and the bus keep the torch modules; this module reads their weights once and runs the same
 equations on float32 arrays. `tests/test_set_actor.py` holds it to the torch forward pass.
