@@ -21,7 +21,7 @@ def test_addresses_default_to_loopback(text: str, want: tuple[str, int]) -> None
     assert parse_address(text) == want
 
 
-@pytest.mark.parametrize("text", ["", "host:", "80a", "70000", ":"])
+@pytest.mark.parametrize("text", ["", "host:", "80a", "70000", ":", "a b:80", "x/y:80"])
 def test_bad_addresses_are_user_errors(text: str) -> None:
     with pytest.raises(UserError, match="expected \\[HOST:\\]PORT"):
         parse_address(text)

@@ -27,6 +27,7 @@ from aiohttp import web
 
 from swarmctl.errors import UserError
 from vehicles_sim.bus.nodes import format_address
+from vehicles_sim.bus.nodes import parse_address as parse_host_port
 
 Source = Callable[[], dict[str, Any] | None]
 """The newest snapshot, or None before there is one."""
@@ -50,11 +51,12 @@ LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 def parse_address(text: str, option: str = "--view") -> tuple[str, int]:
     """`[HOST:]PORT` -> (host, port); the host is 127.0.0.1 unless named (`[::1]:8080`).
     `option` names the command-line option a bad address came from."""
-    host, sep, port = text.rpartition(":")
-    host = host.strip("[]") if sep else DEFAULT_HOST
-    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise UserError(f"{option} {text!r}: expected [HOST:]PORT, PORT within 0-65535")
-    return host, int(port)
+    try:
+        return parse_host_port(text if ":" in text else f"{DEFAULT_HOST}:{text}", option,
+                               allow_port_zero=True)
+    except ValueError:
+        raise UserError(f"{option} {text!r}: expected [HOST:]PORT, PORT within 0-65535"
+                        ) from None
 
 
 def is_loopback(host: str) -> bool:
