@@ -72,6 +72,12 @@ class VehicleOutcome:
     reason: str | None = None
 
 
+def vehicle_status(state: VehicleState, outcome: VehicleOutcome | None) -> str:
+    """The word the terminal table and the browser view show: the outcome once there is one,
+    else `flying` or `waiting`."""
+    return outcome.status if outcome else ("flying" if state.started else "waiting")
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Where the vehicles are and how long to wait for them (wall seconds)."""

@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from swarmctl.flight.controller import FlightRecord
+from swarmctl.flight.controller import FlightRecord, vehicle_status
 
 
 def vehicle_table(record: FlightRecord) -> Table:
@@ -21,7 +21,7 @@ def vehicle_table(record: FlightRecord) -> Table:
         state = record.states[plan.sysid]
         outcome = record.outcomes.get(plan.sysid)
         target = plan.target_at(state.current_seq) or ""
-        status: str = outcome.status if outcome else ("flying" if state.started else "waiting")
+        status = vehicle_status(state, outcome)
         if outcome and outcome.reason:
             status += f": {outcome.reason}"
         table.add_row(

@@ -13,7 +13,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from swarmctl.flight.controller import ControllerConfig, FlightRecord, VehicleOutcome
+from swarmctl.flight.controller import (
+    ControllerConfig,
+    FlightRecord,
+    VehicleOutcome,
+    vehicle_status,
+)
 from swarmctl.flight.state import TrackPoint, VehicleState
 from swarmctl.mission.route import Route
 from swarmctl.mission.upload import UploadPlan
@@ -137,7 +142,7 @@ def _vehicle(run: RunState, plan: UploadPlan, bus_down: set[int] | None, now: fl
     outcome = run.outcomes.get(plan.sysid)
     link, ago = _link(state, outcome, now)
     pos = state.position
-    status = outcome.status if outcome else ("flying" if state.started else "waiting")
+    status = vehicle_status(state, outcome)
     return {
         "sysid": plan.sysid,
         "role": "leader" if plan.sysid == run.leader else "follower",
