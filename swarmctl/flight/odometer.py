@@ -9,7 +9,7 @@ lie on different legs, the distance between them goes through the corners in bet
 This needs no MISSION_ITEM_REACHED. Adding a corner when that message arrived was exact
 while the message came in order with the positions, but under packet loss a corner
 recovered later from MISSION_CURRENT landed behind positions already on the next leg, and
-the detour back to it read up to 1.46x the planned distance.
+the detour back to it inflated the distance (docs/controller.md).
 
 A sample further than `tolerance_m` from the legs it could be on (a failsafe's direct
 return, a manual flight) is off the plan: it is joined by a straight line and moves no leg.

@@ -244,7 +244,7 @@ def load_mission(path: str | Path) -> Mission:
 
 
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-"""libyaml's safe loader where PyYAML has it (10x faster on files with thousands of targets)."""
+"""libyaml's safe loader where PyYAML has it (much faster on files with thousands of targets)."""
 
 
 def _check_nodes(root: yaml.Node, name: str) -> None:

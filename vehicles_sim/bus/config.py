@@ -80,8 +80,8 @@ def _base(mode: Mode, listen: list[str], connect: list[str], shm: ShmSettings,
             "gossip": {
                 "enabled": True,
                 # Only the peer with the greater zid opens a gossiped link. With usrpwd auth,
-                # two peers opening to each other at once sometimes both give up: 5 of 30
-                # late joiners never linked to every vehicle, against 0 of 90 this way.
+                # two peers opening to each other at once sometimes both gave up, and a late
+                # joiner never linked to every vehicle (docs/bus.md).
                 "autoconnect_strategy": {"peer": {"to_peer": "greater-zid",
                                                   "to_router": "always"}},
             },

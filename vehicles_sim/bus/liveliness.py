@@ -1,8 +1,8 @@
 """Vehicle liveliness: each vehicle process holds a token; the leader watches them all.
 
 A killed process closes its sockets at once and its peers drop the token within
-milliseconds (measured: 8 ms), which is how a leader notices a lost follower well within
-1 s. A stopped (SIGSTOP) process keeps its token until the lease expires (about 10 s).
+milliseconds (docs/bus.md), which is how a leader notices a lost follower well within 1 s.
+A stopped (SIGSTOP) process keeps its token until the lease expires (about 10 s).
 """
 
 from __future__ import annotations
