@@ -81,7 +81,15 @@ async def fly_system(system, home: LocalFrame) -> dict[str, float]:
     async for armed in telemetry.subscribe_armed():
         if not armed:
             break
-    position = await telemetry.position()
+    # `position()` is MAVSDK's last cached sample, which at speed-up 200 (5 Hz of wall time:
+    # one per 40 simulated seconds) can predate the landing (a CI run read one 61 m out):
+    # take the second sample of a new stream, sent after the disarm either way.
+    fresh = []
+    async for sample in telemetry.subscribe_position():
+        fresh.append(sample)
+        if len(fresh) == 2:
+            break
+    position = fresh[-1]
     east, north, _ = home.to_enu(position.latitude_deg, position.longitude_deg, home.alt0)
     # MAVSDK refreshes the landed state from EXTENDED_SYS_STATE at 1 Hz, so it may still say
     # IN_AIR just after the disarm: take the first ON_GROUND within a few seconds.
