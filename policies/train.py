@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, TypedDict, cast
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -100,19 +100,6 @@ STEPS_PER_TRANSITION = 4
 at N = 9 (one per stage, plus the leader's raw send)."""
 
 
-class EpisodeStats(TypedDict):
-    """`run_episode`'s summary: an `EpisodeLog` without its episode number."""
-
-    steps: int
-    reward: float
-    utility: float
-    epsilon: float
-    update_ms: float
-    critic_loss: float
-    actor_loss: float
-    wall_s: float
-
-
 @dataclass(frozen=True)
 class EpisodeLog:
     episode: int
@@ -183,9 +170,8 @@ def _train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int,
         if counters["episode"] == 0:
             writer.writeheader()
         for ep in range(counters["episode"], episodes):
-            stats = run_episode(env, agents, learner, replay, rng, counters,
-                                episode_seed(seed, ep), EXPERTS[config.expert])
-            log = EpisodeLog(episode=ep, **stats)
+            log = run_episode(env, agents, learner, replay, rng, counters, ep,
+                              episode_seed(seed, ep), EXPERTS[config.expert])
             writer.writerow(asdict(log))
             fh.flush()
             logs.append(log)
@@ -199,8 +185,8 @@ def _train(make_env: EnvFactory, config: MADDPGConfig, episodes: int, seed: int,
 
 
 def run_episode(env: TrainingEnv, agents: list[str], learner: MADDPG, replay: ReplayBuffer,
-                rng: np.random.Generator, counters: dict[str, int],
-                env_seed: int, expert: Expert | None = None) -> EpisodeStats:
+                rng: np.random.Generator, counters: dict[str, int], episode: int,
+                env_seed: int, expert: Expert | None = None) -> EpisodeLog:
     """One episode of Algorithm 2's inner loops; `counters['step']` counts environment steps.
     With an `expert`, every stored transition also carries its joint action in O_t (the agents
     still act on their own policy: the states are the learner's, the labels the expert's)."""
@@ -248,16 +234,17 @@ def run_episode(env: TrainingEnv, agents: list[str], learner: MADDPG, replay: Re
             update_s.append(time.perf_counter() - t0)
         if all(terms.get(a, False) or truncs.get(a, False) for a in agents):
             break
-    return {
-        "steps": steps,
-        "reward": total_reward,
-        "utility": float(np.mean(utilities)) if utilities else float("nan"),
-        "epsilon": eps,
-        "update_ms": 1e3 * _mean(update_s),
-        "critic_loss": _mean([x["critic_loss"] for x in losses]),
-        "actor_loss": _mean([x["actor_loss"] for x in losses]),
-        "wall_s": time.perf_counter() - start,
-    }
+    return EpisodeLog(
+        episode=episode,
+        steps=steps,
+        reward=total_reward,
+        utility=float(np.mean(utilities)) if utilities else float("nan"),
+        epsilon=eps,
+        update_ms=1e3 * _mean(update_s),
+        critic_loss=_mean([x["critic_loss"] for x in losses]),
+        actor_loss=_mean([x["actor_loss"] for x in losses]),
+        wall_s=time.perf_counter() - start,
+    )
 
 
 def _expert_steps(env: DecisionSource, best: Assignment
