@@ -45,7 +45,10 @@ def keep_freed_memory() -> bool:
 
 
 def one_blas_thread() -> None:
-    """Limit numpy's BLAS to one thread in this process (torch's own pool is set apart)."""
+    """Limit numpy's BLAS to one thread in this process (torch's own pool is set apart).
+    numpy is imported first: threadpoolctl limits only the libraries already loaded."""
+    import numpy  # noqa: F401
+
     threadpool_limits(limits=1, user_api="blas")
 
 

@@ -55,3 +55,16 @@ def test_a_deciding_process_runs_numpy_on_one_blas_thread() -> None:
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
     assert out.split() == ["[2]", "[1]"], out
+
+
+def test_the_blas_limit_holds_when_numpy_is_first_imported_after_it() -> None:
+    """The CLI sets itself up before its commands import numpy: the limit must still be in
+    force once they do."""
+    probe = ("from policies.process_setup import for_decisions\n"
+             "for_decisions()\n"
+             "import numpy, threadpoolctl\n"
+             "print([i['num_threads'] for i in threadpoolctl.threadpool_info()"
+             " if i['user_api'] == 'blas'])\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
+    assert out.split() == ["[1]"], out
