@@ -331,7 +331,9 @@ class SetPolicy:
         return scores
 
     def choose(self, state: DecisionState) -> Assignment:
-        return decode_tokens(state, self.score, self.keep, self.keep_by)
+        """`decode_tokens` builds only the kept moves' tokens, so they go to the scorer as
+        they are (`score` would select the same ones again)."""
+        return decode_tokens(state, self.forward, self.keep, self.keep_by)
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, int]:
         if self.env is None:
