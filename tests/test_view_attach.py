@@ -27,7 +27,8 @@ def test_the_file_source_reads_whole_snapshots_and_keeps_the_last_good_one(
     assert source() is None  # the run has not flown yet
     path.write_text(json.dumps({"state": "flying", "t_s": 1.0}))
     assert source() == {"state": "flying", "t_s": 1.0}
-    for junk in ('{"state": "flying", "t_s"', "[1, 2]", '{"t_s": 3}', "\xff"):
+    for junk in ('{"state": "flying", "t_s"', "[1, 2]", '{"t_s": 3}', "\xff",
+                 '{"state": "flying", "t_s": NaN}'):  # the page's JSON.parse refuses NaN
         path.write_text(junk)
         assert source() == {"state": "flying", "t_s": 1.0}, junk
     path.unlink()

@@ -10,13 +10,12 @@ fifth of the loop, as the view's server does.
 from __future__ import annotations
 
 import asyncio
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 from swarmctl.atomic import replace_atomically
-from swarmctl.view.server import LOOP_SHARE_WAIT, Source
+from swarmctl.view.server import LOOP_SHARE_WAIT, Source, decode, encode
 
 LIVE_FILE = "live.json"
 PERIOD_S = 0.5
@@ -33,8 +32,8 @@ class LiveFileWriter:
         started = time.perf_counter()
         doc = self.source()
         if doc is not None:
-            text = json.dumps(doc, separators=(",", ":"))
-            replace_atomically(self.path, lambda tmp: tmp.write_text(text))
+            data = encode(doc)
+            replace_atomically(self.path, lambda tmp: tmp.write_bytes(data))
         return time.perf_counter() - started
 
     async def run(self) -> None:
@@ -69,8 +68,8 @@ class LiveFileSource:
         if stamp != self.seen:
             self.seen = stamp
             try:
-                doc = json.loads(self.path.read_text())
-            except (OSError, UnicodeDecodeError, ValueError):
+                doc = decode(self.path.read_bytes())
+            except (OSError, ValueError):
                 return self.doc
             if isinstance(doc, dict) and isinstance(doc.get("state"), str):
                 self.doc = doc

@@ -19,7 +19,7 @@ import contextlib
 import ipaddress
 import json
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Mapping
 from importlib import resources
 from typing import Any
 
@@ -57,6 +57,20 @@ def parse_address(text: str, option: str = "--view") -> tuple[str, int]:
     except ValueError:
         raise UserError(f"{option} {text!r}: expected [HOST:]PORT, PORT within 0-65535"
                         ) from None
+
+
+def encode(doc: Mapping[str, Any]) -> bytes:
+    """A snapshot as the view serves and stores it: compact, strict JSON (no NaN), which
+    every browser's JSON.parse reads."""
+    return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+
+
+def decode(data: bytes | str) -> Any:
+    """Strict JSON back: NaN and Infinity, which `encode` never writes, are refused."""
+    def refuse(constant: str) -> None:
+        raise ValueError(f"{constant} is not JSON")
+
+    return json.loads(data, parse_constant=refuse)
 
 
 def is_loopback(host: str) -> bool:
@@ -130,7 +144,7 @@ class ViewServer:
     def _publish(self) -> None:
         doc = self.source()
         if doc is not None:
-            self._frame = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+            self._frame = encode(doc)
             self._fresh.set()
             self._fresh = asyncio.Event()
 
@@ -169,7 +183,7 @@ class ViewServer:
         doc = self.source()
         if doc is None:
             raise web.HTTPServiceUnavailable(text="no snapshot yet: the run is starting")
-        return web.json_response(doc, dumps=lambda d: json.dumps(d, allow_nan=False))
+        return web.Response(body=encode(doc), content_type="application/json")
 
     async def _events(self, request: web.Request) -> web.StreamResponse:
         response = web.StreamResponse(headers={"Content-Type": "text/event-stream", **HEADERS})
