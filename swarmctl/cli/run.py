@@ -27,7 +27,7 @@ if TYPE_CHECKING:  # the command's imports are lazy, to keep `swarmctl --help` f
     from swarmctl.flight.run import RunOptions
     from swarmctl.mission.files import Mission
     from swarmctl.mission.route import Route
-    from swarmctl.view.live import BrowserView
+    from swarmctl.view.server import ViewServer
 
 
 def _route(mission: Mission, route_file: Path | None) -> Route:
@@ -79,7 +79,7 @@ async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Consol
     from swarmctl.flight.controller import TargetHook
     from swarmctl.flight.live_view import LiveView
     from swarmctl.flight.run import execute
-    from swarmctl.view.live import LiveSource
+    from swarmctl.view.live import LiveSource, open_live_view
     from swarmctl.view.live_file import LIVE_FILE, LiveFileWriter
 
     stage = dnn.stage if dnn is not None else None
@@ -102,7 +102,7 @@ async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Consol
                 view.refresh()
             await asyncio.sleep(0.25)
 
-    web: BrowserView | None = None
+    web: ViewServer | None = None
     source = LiveSource(stage)
     live_file = LiveFileWriter(source, out / LIVE_FILE)
     (out / LIVE_FILE).unlink(missing_ok=True)  # an earlier run's, ended: not this one
@@ -120,8 +120,6 @@ async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Consol
     writer = loop.create_task(live_file.run())
     try:
         if web_view is not None:
-            from swarmctl.view.live import open_live_view
-
             web = await open_live_view(web_view, source)
             console.print(f"view: {web.url}", highlight=False, markup=False)
         hooks: list[TargetHook] = []
@@ -137,7 +135,7 @@ async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Consol
             record.dnn = stage.summary()
         return record
     finally:
-        source.ended = True
+        source.ended = True  # the last snapshot, in the file and to every page
         writer.cancel()
         with contextlib.suppress(OSError):
             live_file.write()  # the last snapshot, marked ended

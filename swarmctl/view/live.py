@@ -34,24 +34,9 @@ class LiveSource:
                         None if stage is None else stage.slot.version)
 
 
-class BrowserView:
-    """The served view of one flight; `close` at the end."""
-
-    def __init__(self, server: ViewServer, source: LiveSource):
-        self.server, self.source = server, source
-
-    @property
-    def url(self) -> str:
-        return self.server.url
-
-    async def close(self) -> None:
-        """The pages keep the last snapshot, marked ended."""
-        self.source.ended = True
-        await self.server.close()
-
-
-async def open_live_view(address: str, source: LiveSource) -> BrowserView:
+async def open_live_view(address: str, source: LiveSource) -> ViewServer:
     """Listen on `address` ([HOST:]PORT, loopback unless a host is named) before the flight,
-    so a taken port fails the run before anything flies."""
+    so a taken port fails the run before anything flies. Mark `source` ended before closing
+    it, and the pages keep the last snapshot, marked ended."""
     host, port = parse_address(address)
-    return BrowserView(await ViewServer(source, host, port).start(), source)
+    return await ViewServer(source, host, port).start()
