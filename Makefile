@@ -6,7 +6,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test venv browser lint clean
 
-$(STAMP): pyproject.toml
+# setup.py builds the planner's compiled search (swarmctl/planner/ils.pyx): a change rebuilds it.
+$(STAMP): pyproject.toml setup.py swarmctl/planner/ils.pyx
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
@@ -32,7 +33,7 @@ test: $(STAMP) browser
 
 # ruff, then mypy on swarmctl, vehicles_sim and policies (pyproject's [tool.mypy]).
 lint: $(STAMP)
-	$(BIN)/ruff check swarmctl vehicles_sim policies tests examples
+	$(BIN)/ruff check swarmctl vehicles_sim policies tests examples setup.py
 	$(BIN)/mypy
 
 clean:

@@ -12,33 +12,36 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmctl.planner.construct import first_target, nearest_neighbour, randomized_greedy
+from swarmctl.planner.construct import (
+    first_target,
+    nearest_neighbour,
+    randomized_greedy,
+    randomized_greedy_runs,
+)
 from swarmctl.planner.fitness import Problem, fitness, leg_terms
 from swarmctl.planner.reference import guided_local_search
 from swarmctl.planner.refine import refine
 
-KICKS = (150, 3000)
-"""Fewest and most kicks of the default refinement; in between W^3 / 800 (`default_kicks`)."""
-SMALL = (50, 450)
-"""Below 50 targets, which have no time target, 450 kicks: 150 left W = 40 stuck (docs)."""
-KICK_WORK = 1_500_000
-"""Kicks times W at most: a kick costs more on a longer tour, and this keeps W = 1000 < 3 s."""
+KICKS_PER_TARGET, MIN_KICKS = 4, 200
+"""Kicks per refinement run: 4 per target, at least 200 (a longer tour needs more kicks)."""
+RUNS = (4, 16)
+"""Fewest and most refinement runs of the default planner."""
+KICK_BUDGET = 24_000
+"""Runs times kicks at most, while that leaves RUNS[0]: keeps W = 1000 well under its 3 s."""
 UNLIMITED = 1 << 62
-"""Kicks of `best`: its deadline stops it first."""
+"""Runs of `best`: its deadline stops it first."""
 
 
 def default_kicks(targets: int) -> int:
-    """Iterated-local-search kicks of the default planner for W targets.
+    """Iterated-local-search kicks per run of the default planner for W targets."""
+    return max(MIN_KICKS, KICKS_PER_TARGET * targets)
 
-    The floor keeps W = 50 near its 100 ms target, smaller tours get more; W^3 / 800 then
-    grows quickly, to 3000 at W = 134-500, and KICK_WORK bounds the time beyond
-    (docs/planner.md).
-    """
-    low, high = KICKS
-    below, small = SMALL
-    if targets < below:
-        return small
-    return min(high, KICK_WORK // targets, max(low, targets**3 // 800))
+
+def default_runs(targets: int) -> int:
+    """Independent refinement runs of the default planner for W targets: 16 up to W = 375,
+    then fewer, so that runs x kicks stays within KICK_BUDGET (6 at W = 1000)."""
+    fewest, most = RUNS
+    return max(fewest, min(most, KICK_BUDGET // default_kicks(targets)))
 
 
 @dataclass(frozen=True)
@@ -52,15 +55,19 @@ class Settings:
     refine: bool = True
     time_limit_s: float = 2.0
     kicks: int | None = None
-    """None: `default_kicks(W)`."""
+    """Kicks per refinement run; None: `default_kicks(W)`."""
+    runs: int | None = None
+    """Independent refinement runs, from Algorithm 1's best tours in turn; None:
+    `default_runs(W)`."""
 
 
 def solve(problem: Problem, settings: Settings) -> np.ndarray:
     """The visiting order (node numbers 1..W) chosen by `settings.method`.
 
-    `best` is the default planner (same seed, same kicks first) kicking on until
-    `time_limit_s` after the call began, so it is never worse than the default when that
-    budget covers the default's run; it refines even with `refine` off.
+    `best` is the default planner (same seed, same runs first) with more runs, from Algorithm
+    1's next best tours in turn, until `time_limit_s` after the call began, so it is never
+    worse than the default when that budget covers the default's runs; it refines even with
+    `refine` off.
     """
     start = time.perf_counter()
     d = problem.distances()
@@ -73,14 +80,16 @@ def solve(problem: Problem, settings: Settings) -> np.ndarray:
         raise ValueError(f"unknown planner method {settings.method!r}")
     rng = np.random.default_rng(settings.seed)
     first = first_target(d, problem.task_gb)
-    order, _ = randomized_greedy(costs, first, settings.k, settings.restarts, rng)
+    orders, total = randomized_greedy_runs(costs, first, settings.k, settings.restarts, rng)
+    starts = orders[np.argsort(total, kind="stable")]
+    if not settings.refine and settings.method != "best":
+        return starts[0].copy()
+    kicks = default_kicks(problem.size) if settings.kicks is None else settings.kicks
     if settings.method == "best":
-        return refine(costs, d, order, kicks=UNLIMITED, rng=rng,
+        return refine(costs, d, starts, UNLIMITED, kicks, rng,
                       deadline=start + settings.time_limit_s)
-    if settings.refine:
-        kicks = default_kicks(problem.size) if settings.kicks is None else settings.kicks
-        order = refine(costs, d, order, kicks=kicks, rng=rng)
-    return order
+    runs = default_runs(problem.size) if settings.runs is None else settings.runs
+    return refine(costs, d, starts, runs, kicks, rng)
 
 
 __all__ = [
@@ -88,10 +97,12 @@ __all__ = [
     "Settings",
     "fitness",
     "default_kicks",
+    "default_runs",
     "first_target",
     "leg_terms",
     "nearest_neighbour",
     "randomized_greedy",
+    "randomized_greedy_runs",
     "refine",
     "solve",
 ]

@@ -37,7 +37,16 @@ def first_target(distances: np.ndarray, task_gb: np.ndarray) -> int:
 def randomized_greedy(
     costs: np.ndarray, first: int, k: int, restarts: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, float]:
-    """Algorithm 1 with `restarts` independent runs; returns the best order and its F.
+    """Algorithm 1 with `restarts` independent runs; returns the best order and its F."""
+    orders, total = randomized_greedy_runs(costs, first, k, restarts, rng)
+    r = int(np.argmin(total))
+    return orders[r].copy(), float(total[r])
+
+
+def randomized_greedy_runs(
+    costs: np.ndarray, first: int, k: int, restarts: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Algorithm 1's `restarts` independent runs: every run's order (restarts, W) and its F.
 
     Every run starts at `first`; at each step k unvisited targets are drawn at random (all of
     them when at most k remain) and the one whose leg adds the least F is next. The runs are
@@ -76,5 +85,4 @@ def randomized_greedy(
         order[:, step] = chosen
         cur = chosen
     total += costs[cur, ORIGIN]
-    r = int(np.argmin(total))
-    return order[r].copy(), float(total[r])
+    return order, total
