@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -14,6 +15,7 @@ from swarmctl.mission.files import load_mission
 from swarmctl.mission.geo import enu_to_geodetic
 from swarmctl.mission.route import Route, Stop
 from swarmctl.mission.upload import upload_plans
+from swarmctl.view.live import LiveSource
 from swarmctl.view.snapshot import RunState, snapshot
 from tests.mission_texts import two_vehicles
 
@@ -158,3 +160,20 @@ def test_not_started_run_is_waiting_with_nothing_heard(tmp_path: Path) -> None:
     assert [(v["link"], v["status"], v["east_m"]) for v in doc["vehicles"]] == [
         ("none", "waiting", None), ("none", "waiting", None)]
     assert snapshot(RunState.of(record), None, 1.0, ended=True)["state"] == "ended"
+
+
+def test_live_json_reuses_the_servers_snapshot_while_it_is_fresh(tmp_path: Path) -> None:
+    """With a page open the server builds a snapshot every period; live.json (`recent`)
+    takes that one instead of building its own, unless it is older than asked or the run
+    has ended since."""
+    source = LiveSource()
+    assert source.recent() is None  # no flight yet
+    source.record = _record(tmp_path)
+    served = source()
+    assert served is not None and served["state"] == "flying"
+    assert source.recent(max_age_s=60.0) is served
+    source.ended = True
+    ended = source.recent(max_age_s=60.0)
+    assert ended is not served and ended is not None and ended["state"] == "ended"
+    time.sleep(0.02)
+    assert source.recent(max_age_s=0.01) is not ended

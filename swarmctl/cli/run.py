@@ -104,7 +104,7 @@ async def _fly(mission: Mission, route: Route, opts: RunOptions, console: Consol
 
     web: ViewServer | None = None
     source = LiveSource(stage)
-    live_file = LiveFileWriter(source, out / LIVE_FILE)
+    live_file = LiveFileWriter(source.recent, out / LIVE_FILE)  # the server's, when it has one
     (out / LIVE_FILE).unlink(missing_ok=True)  # an earlier run's, ended: not this one
 
     def ready(controller: Controller) -> None:
