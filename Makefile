@@ -6,8 +6,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test venv browser lint clean
 
-# setup.py builds the planner's compiled search (swarmctl/planner/ils.pyx): a change rebuilds it.
-$(STAMP): pyproject.toml setup.py swarmctl/planner/ils.pyx
+# setup.py builds the compiled modules (the .pyx files): a change to one rebuilds them.
+$(STAMP): pyproject.toml setup.py swarmctl/planner/ils.pyx policies/stage_kernel.pyx
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0

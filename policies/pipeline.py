@@ -24,14 +24,14 @@ means "assign nothing"; (v = follower, b = 0) is the leader forwarding the raw d
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from policies.env.assignment import LEADER, Assignment
-from policies.env.decision import DecisionState, stage_path, stage_terms, terminal_constant
+from policies.env.decision import DecisionState, stage_path, terminal_constant
+from policies.stage_kernel import StageModel
 
 VALUE_SCALE = 0.1
 """Stage values are O(0.1) of U; divided by this they are O(1) inputs."""
@@ -88,79 +88,17 @@ class LookAhead:
     """(channel, L+1, N): `StageTerms.value` of the first step's moves (leader, 0, b, v)."""
     first_feasible: np.ndarray
     """(L+1, N): their `StageTerms.feasible`."""
+    model: StageModel
+    """The decision's stage equations, compiled: every later step's moves are scored by it."""
 
 
 def lookahead(state: DecisionState, const: np.ndarray) -> LookAhead:
-    """The `LookAhead` of one decision (`const`: `terminal_constants`), from one
-    `stage_terms` call over every stage (v, b, c) sent home, UAVs against the cut pairs
-    b < c (`_Pairs`), and one over the first step's moves. Every per-(v, b) quantity is a
-    reduction over c, which the pairs' order (b, then c) makes one `reduceat` per segment:
-    no (N, L+1, L+1) grid is built (docs/learning.md, "Fifth round")."""
-    n, n_blocks = state.n_uavs, state.n_blocks
-    n_cuts = n_blocks + 1
-    at = _Pairs.of(n_blocks)
-    home = stage_terms(state, np.arange(n)[:, None], at.b, at.c, np.array(LEADER))
-    value, feasible = home.value, home.feasible  # (channel, v, pair), (v, pair)
-
-    def per_start(reduce: np.ufunc, x: np.ndarray, fill: float) -> np.ndarray:
-        """(..., L+1): `reduce` over each b's pairs (b, c), `fill` at b = L (no pair)."""
-        out = np.full((*x.shape[:-1], n_cuts), fill, dtype=x.dtype)
-        out[..., :n_blocks] = reduce.reduceat(x, at.starts, axis=-1)
-        return out
-
-    finish = np.zeros((n, n_cuts), bool)  # [v, b]: v can run (b, L] and send the result home
-    finish[:, :n_blocks] = feasible[:, at.to_end]
-    rows = np.zeros((n, 4, n_cuts), np.float32)  # the four `LookAhead.rows` of each v
-    rows[:, 0] = finish
-    rows[:, 1, :n_blocks] = np.where(finish[:, :n_blocks], value[1][:, at.to_end],
-                                     0.0) / VALUE_SCALE
-    rows[:, 2] = per_start(np.maximum, feasible * at.c_small, 0) / n_blocks
-    others = finish.sum(axis=0)[None, :] - finish  # [v, c]: UAVs other than v finishing from c
-    rows[:, 3] = per_start(np.logical_or, feasible & (others[:, at.c] > 0), False)
-    stop = np.full((2, n_cuts), -np.inf)  # where each channel of U may end
-    stop[0, 1:n_blocks], stop[1, n_blocks] = const[1:n_blocks], const[n_blocks]
-    best = np.full((2, n_cuts, n_cuts), -np.inf)  # [channel, b, c]: the best UAV's stage
-    best[:, at.b, at.c] = value.max(axis=1)
-    # Estimate 0 is the chain with no stage after v's own.
-    ends = np.stack([stop, _chain_ends(best, stop, n - 1)])
-    to_go = np.stack([per_start(np.maximum, value + end[:, None, at.c], -np.inf) for end in ends])
-    first = stage_terms(state, np.array(LEADER), np.array(0), np.arange(n_cuts)[:, None],
-                        np.arange(n)[None, :])
-    return LookAhead(rows.reshape(n, 4 * n_cuts), to_go, first.value, first.feasible)
-
-
-@dataclass(frozen=True)
-class _Pairs:
-    """The cut pairs b < c of a stage (b, c], ordered by b, then c: each b's pairs are one
-    segment, starting at `starts[b]` and ending at `to_end[b]`, the pair (b, L)."""
-
-    b: np.ndarray
-    c: np.ndarray
-    c_small: np.ndarray
-    """`c` as int8, to weight a feasibility mask by its cut without a wider temporary."""
-    starts: np.ndarray
-    to_end: np.ndarray
-
-    @staticmethod
-    @functools.lru_cache(maxsize=8)
-    def of(n_blocks: int) -> _Pairs:
-        b, c = np.triu_indices(n_blocks + 1, 1)
-        starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
-        return _Pairs(b, c, c.astype(np.int8), starts, np.r_[starts[1:], len(b)] - 1)
-
-
-def _chain_ends(best: np.ndarray, stop: np.ndarray, stages: int) -> np.ndarray:
-    """(channel, L+1): the most a relaxed chain (`LookAhead`, estimate 1) of at most `stages`
-    more stages can add once a stage has ended at cut c and sent the data home: stop there
-    (`stop`, the terminal constant where a channel may end) or let the best UAV for it run
-    (c, d] (`best`: [channel, c, d], -inf unless d > c), and go on from d."""
-    ends = stop
-    for _ in range(stages):
-        longer = np.maximum(stop, np.max(best + ends[:, None, :], axis=2))
-        if (longer == ends).all():
-            break
-        ends = longer
-    return ends
+    """The `LookAhead` of one decision (`const`: `terminal_constants`): every stage (v, b, c)
+    sent home scored once, each per-(v, b) quantity a reduction over c, and the first step's
+    moves; compiled (`policies.stage_kernel`, docs/learning.md, "Sixth round")."""
+    model = StageModel(state)
+    rows, to_go, first_value, first_feasible = model.lookahead(const, VALUE_SCALE)
+    return LookAhead(rows, to_go, first_value, first_feasible, model)
 
 
 @dataclass(frozen=True)
@@ -223,10 +161,7 @@ def moves(state: DecisionState, step: Step, ahead: LookAhead, const: np.ndarray)
     if at_start:
         both, feasible = ahead.first_value, ahead.first_feasible
     else:
-        terms = stage_terms(state, np.array(step.holder), np.array(step.start),
-                            np.arange(n_cuts)[:, None], np.arange(n)[None, :])
-        both = np.broadcast_to(terms.value, (2, n_cuts, n))
-        feasible = np.broadcast_to(terms.feasible, (n_cuts, n))
+        both, feasible = ahead.model.step_terms(step.holder, step.start)
     value = np.concatenate([both[0, :n_blocks], both[1, n_blocks:]])  # (b, v), U's channel at b
     free = np.ones(n, bool)  # who may run next
     free[list(step.used)] = False
