@@ -12,11 +12,13 @@ module computes the same equations, in the same order of operations, one stage a
 """
 
 cimport cython
-from libc.math cimport INFINITY
+from libc.math cimport INFINITY, pow
 
 import numpy as np
 
 cdef long LEADER = 0
+cdef double SQUARED = 2.0
+"""pow()'s exponent, a variable: with a constant 2.0 the C compiler turns pow into x * x."""
 
 
 @cython.final
@@ -50,9 +52,12 @@ cdef class StageModel:
         self.eps_beta = float(w.epsilon) * float(w.beta)
         self.n, self.n_blocks = len(self.hz), int(task.n_blocks)
 
-    cdef bint stage(self, long u, long a, long b, long v, double *value) noexcept nogil:
+    cdef bint stage(self, long u, long a, long b, long v, double *value,
+                    bint one_holder) noexcept nogil:
         """Stage (u, a, b, v) as `stage_terms` scores it: whether it is feasible, and its value
-        in both channels in value[0], value[1] (-inf when it is not)."""
+        in both channels in value[0], value[1] (-inf when it is not). `one_holder`: u is one
+        UAV for the whole call, where `stage_terms` squares x_u - mean as a numpy scalar, by
+        pow(), which can differ from x * x in the last bit; so does this."""
         cdef bint runs = b > a
         cdef double cycles = self.cum_cycles[b] - self.cum_cycles[a] if runs else 0.0
         cdef double memory = self.cum_memory[b] - self.cum_memory[a] if runs else 0.0
@@ -74,7 +79,10 @@ cdef class StageModel:
             value[1] = -INFINITY
             return False
         d = x_u - energy / self.battery[u] - self.mean
-        u3_delta = d * d - (x_u - self.mean) * (x_u - self.mean)
+        if one_holder:
+            u3_delta = d * d - pow(x_u - self.mean, SQUARED)
+        else:
+            u3_delta = d * d - (x_u - self.mean) * (x_u - self.mean)
         base = self.delta * energy + self.theta * u3_delta
         value[0] = base
         value[1] = base - self.eps_beta * time
@@ -91,7 +99,7 @@ cdef class StageModel:
         cdef double out[2]
         for b in range(n_cuts):
             for v in range(n):
-                feasible[b, v] = self.stage(holder, start, b, v, out)
+                feasible[b, v] = self.stage(holder, start, b, v, out, True)
                 value[0, b, v] = out[0]
                 value[1, b, v] = out[1]
         return value_arr, feasible_arr
@@ -110,7 +118,7 @@ cdef class StageModel:
         for v in range(n):
             for b in range(n_blocks):
                 for c in range(b + 1, n_cuts):
-                    ok[v, b, c] = self.stage(v, b, c, LEADER, out)
+                    ok[v, b, c] = self.stage(v, b, c, LEADER, out, False)
                     home[0, v, b, c] = out[0]
                     home[1, v, b, c] = out[1]
         rows_arr = np.zeros((n, 4, n_cuts), dtype=np.float32)

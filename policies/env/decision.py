@@ -183,8 +183,7 @@ def stage_terms(state: DecisionState, u: Index, a: Index, b: Index, v: Index) ->
     battery = state.battery_j[u]
     x, mean = state.u3_base()
     x_u = x[u]
-    # np.square, not ** 2: on a scalar ** calls pow(), which can differ from x * x by an ulp
-    u3_delta = np.square(x_u - energy / battery - mean) - np.square(x_u - mean)
+    u3_delta = (x_u - energy / battery - mean) ** 2 - (x_u - mean) ** 2
     left = state.energy_left_j[u]
     is_stage = (runs | ((u == LEADER) & (b == 0) & (v != LEADER))) & ((u != LEADER) | (a == 0))
     feasible = (
