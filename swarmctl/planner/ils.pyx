@@ -18,7 +18,7 @@ search around it, and the kick is kept only if F drops. On large tours the kicke
 short, so that the kick stays local. The kicks draw from a SplitMix64 stream seeded per tour,
 so a run is fixed by its seed.
 
-Compiled ahead of time (Cython, at install): the search is a long run of single-entry reads,
+Compiled ahead of time (Cython, at install): the search is a Py_ssize_t run of single-entry reads,
 which Python made 20-25 times slower (docs/planner.md).
 """
 
@@ -43,13 +43,13 @@ cdef class Tour:
     """A closed tour [origin, targets..., origin] on an arc-cost matrix, with its F."""
 
     cdef double[:, ::1] c
-    cdef long[::1] t, pos, saved, tmp, queue
+    cdef Py_ssize_t[::1] t, pos, saved, tmp, queue
     cdef double[::1] asym
     """asym[m] - asym[l]: what legs l..m-1 cost more flown backwards. Only differences are
     read, so a move may shift either side of its window (`reindex`)."""
     cdef char[::1] queued
-    cdef long[:, ::1] nbrs
-    cdef long touched[8]
+    cdef Py_ssize_t[:, ::1] nbrs
+    cdef Py_ssize_t touched[8]
     cdef readonly double cost
     cdef double marked
     cdef Py_ssize_t lo, hi
@@ -68,13 +68,13 @@ cdef class Tour:
                 np.size(neighbours) and not 1 <= np.min(neighbours) <= np.max(neighbours) < n):
             raise ValueError("neighbours must be (n, K) target numbers 1..n-1")
         self.c = np.ascontiguousarray(costs, dtype=np.float64)
-        self.t = np.concatenate([[0], np.asarray(order, dtype=np.int_), [0]]).astype(np.int_)
-        self.pos = np.zeros(n, dtype=np.int_)
+        self.t = np.concatenate([[0], np.asarray(order, dtype=np.intp), [0]]).astype(np.intp)
+        self.pos = np.zeros(n, dtype=np.intp)
         self.saved = np.array(self.t)
-        self.tmp = np.zeros(w + 2, dtype=np.int_)
-        self.queue = np.zeros(n + 1, dtype=np.int_)
+        self.tmp = np.zeros(w + 2, dtype=np.intp)
+        self.queue = np.zeros(n + 1, dtype=np.intp)
         self.queued = np.zeros(n, dtype=np.int8)
-        self.nbrs = np.ascontiguousarray(neighbours, dtype=np.int_)
+        self.nbrs = np.ascontiguousarray(neighbours, dtype=np.intp)
         self.asym = np.zeros(w + 2)
         self.rng = seed
         self.cost = 0.0
@@ -142,7 +142,7 @@ cdef class Tour:
 
     cdef inline void reverse(self, Py_ssize_t lo, Py_ssize_t hi) noexcept nogil:
         """Reverse t[lo..hi] in place."""
-        cdef long x
+        cdef Py_ssize_t x
         while lo < hi:
             x = self.t[lo]
             self.t[lo] = self.t[hi]
@@ -154,7 +154,7 @@ cdef class Tour:
 
     cpdef double two_opt_delta(self, Py_ssize_t i, Py_ssize_t j) noexcept:
         """Change of F when positions i+1..j are reversed (0 <= i, i+2 <= j <= W)."""
-        cdef long a = self.t[i], b = self.t[i + 1], x = self.t[j], y = self.t[j + 1]
+        cdef Py_ssize_t a = self.t[i], b = self.t[i + 1], x = self.t[j], y = self.t[j + 1]
         return (self.c[a, x] + self.c[b, y] - self.c[a, b] - self.c[x, y]
                 + self.asym[j] - self.asym[i + 1])
 
@@ -169,26 +169,26 @@ cdef class Tour:
 
     cpdef double or_opt_delta(self, Py_ssize_t s, Py_ssize_t e, Py_ssize_t g) noexcept:
         """Change of F when positions s..e move, unreversed, between positions g and g+1."""
-        cdef long ps = self.t[s - 1], fs = self.t[s], fe = self.t[e], ne = self.t[e + 1]
-        cdef long fg = self.t[g], ng = self.t[g + 1]
+        cdef Py_ssize_t ps = self.t[s - 1], fs = self.t[s], fe = self.t[e], ne = self.t[e + 1]
+        cdef Py_ssize_t fg = self.t[g], ng = self.t[g + 1]
         return (self.c[ps, ne] - self.c[ps, fs] - self.c[fe, ne] + self.c[fg, fs]
                 + self.c[fe, ng] - self.c[fg, ng])
 
     cpdef int or_opt(self, Py_ssize_t s, Py_ssize_t e, Py_ssize_t g) noexcept:
         """Move positions s..e between g and g+1; the 6 targets at the cuts go to `touched`."""
         cdef Py_ssize_t size = e - s + 1
-        cdef long *t = &self.t[0]
+        cdef Py_ssize_t *t = &self.t[0]
         self.cost += self.or_opt_delta(s, e, g)
         self.touched[0], self.touched[1], self.touched[2] = t[s - 1], t[s], t[e]
         self.touched[3], self.touched[4], self.touched[5] = t[e + 1], t[g], t[g + 1]
-        memcpy(&self.tmp[0], t + s, size * sizeof(long))
+        memcpy(&self.tmp[0], t + s, size * sizeof(Py_ssize_t))
         if g > e:
-            memmove(t + s, t + e + 1, (g - e) * sizeof(long))
-            memcpy(t + g - size + 1, &self.tmp[0], size * sizeof(long))
+            memmove(t + s, t + e + 1, (g - e) * sizeof(Py_ssize_t))
+            memcpy(t + g - size + 1, &self.tmp[0], size * sizeof(Py_ssize_t))
             self.reindex(s, g)
         else:
-            memcpy(&self.tmp[size], t + g + 1, (s - g - 1) * sizeof(long))
-            memcpy(t + g + 1, &self.tmp[0], (e - g) * sizeof(long))
+            memcpy(&self.tmp[size], t + g + 1, (s - g - 1) * sizeof(Py_ssize_t))
+            memcpy(t + g + 1, &self.tmp[0], (e - g) * sizeof(Py_ssize_t))
             self.reindex(g + 1, e)
         return 6
 
@@ -196,10 +196,10 @@ cdef class Tour:
                             bint flip_b=False, bint flip_c=False) noexcept:
         """Change of F when B = positions i+1..j and C = j+1..k trade places, either of them
         flown backwards if flipped (0 <= i < j < k <= W)."""
-        cdef long x1 = self.t[i], y1 = self.t[i + 1], x2 = self.t[j], y2 = self.t[j + 1]
-        cdef long x3 = self.t[k], y3 = self.t[k + 1]
-        cdef long c_in = x3 if flip_c else y2, c_out = y2 if flip_c else x3
-        cdef long b_in = x2 if flip_b else y1, b_out = y1 if flip_b else x2
+        cdef Py_ssize_t x1 = self.t[i], y1 = self.t[i + 1], x2 = self.t[j], y2 = self.t[j + 1]
+        cdef Py_ssize_t x3 = self.t[k], y3 = self.t[k + 1]
+        cdef Py_ssize_t c_in = x3 if flip_c else y2, c_out = y2 if flip_c else x3
+        cdef Py_ssize_t b_in = x2 if flip_b else y1, b_out = y1 if flip_b else x2
         cdef double delta = (self.c[x1, c_in] + self.c[c_out, b_in] + self.c[b_out, y3]
                              - self.c[x1, y1] - self.c[x2, y2] - self.c[x3, y3])
         if flip_b:
@@ -212,13 +212,13 @@ cdef class Tour:
                    bint flip_b=False, bint flip_c=False) noexcept:
         """B and C trade places as in `swap_delta`; the 6 targets at the cuts go to `touched`."""
         cdef Py_ssize_t size_b = j - i, size_c = k - j
-        cdef long *t = &self.t[0]
+        cdef Py_ssize_t *t = &self.t[0]
         self.cost += self.swap_delta(i, j, k, flip_b, flip_c)
         self.touched[0], self.touched[1], self.touched[2] = t[i], t[i + 1], t[j]
         self.touched[3], self.touched[4], self.touched[5] = t[j + 1], t[k], t[k + 1]
-        memcpy(&self.tmp[0], t + i + 1, size_b * sizeof(long))
-        memmove(t + i + 1, t + j + 1, size_c * sizeof(long))
-        memcpy(t + i + 1 + size_c, &self.tmp[0], size_b * sizeof(long))
+        memcpy(&self.tmp[0], t + i + 1, size_b * sizeof(Py_ssize_t))
+        memmove(t + i + 1, t + j + 1, size_c * sizeof(Py_ssize_t))
+        memcpy(t + i + 1 + size_c, &self.tmp[0], size_b * sizeof(Py_ssize_t))
         if flip_c:
             self.reverse(i + 1, i + size_c)
         if flip_b:
@@ -226,7 +226,7 @@ cdef class Tour:
         self.reindex(i + 1, k)
         return 6
 
-    cdef int or3_opt(self, long a, long b) noexcept:
+    cdef int or3_opt(self, Py_ssize_t a, Py_ssize_t b) noexcept:
         """The first improving Or-3opt move with new edges a -> b and e -> succ(a).
 
         The three removed edges leave a, pred(b) and some e; the move is valid when they come
@@ -236,7 +236,7 @@ cdef class Tour:
         places flown backwards (the 3-opt moves that reverse), which costs little to check.
         """
         cdef Py_ssize_t p = self.pos[a], q = self.pos[b] - 1, r, i, j, k, n, flips
-        cdef long s, pb, e
+        cdef Py_ssize_t s, pb, e
         cdef double gain
         if q == p:
             return 0
@@ -256,7 +256,7 @@ cdef class Tour:
                     return self.swap(i, j, k, flips & 1, flips & 2)
         return 0
 
-    cdef int improve(self, long a) noexcept:
+    cdef int improve(self, Py_ssize_t a) noexcept:
         """Apply the first improving move around target `a`; return how many targets it
         touched (in `touched`), 0 when there is none.
 
@@ -267,7 +267,7 @@ cdef class Tour:
         """
         cdef Py_ssize_t last = self.t.shape[0] - 2, p = self.pos[a], q, n, side, i, j
         cdef Py_ssize_t length, s, e, g
-        cdef long b
+        cdef Py_ssize_t b
         cdef double into_a = self.c[self.t[p - 1], a], out_of_a = self.c[a, self.t[p + 1]]
         cdef double limit = into_a if into_a > out_of_a else out_of_a, ab, ba
         cdef int moved
@@ -307,7 +307,7 @@ cdef class Tour:
 
     # --- search -----------------------------------------------------------------------------
 
-    cdef void push(self, long x, Py_ssize_t *tail) noexcept:
+    cdef void push(self, Py_ssize_t x, Py_ssize_t *tail) noexcept:
         if x != 0 and not self.queued[x]:
             self.queued[x] = 1
             self.queue[tail[0]] = x
@@ -316,7 +316,7 @@ cdef class Tour:
     cdef void search(self, Py_ssize_t tail) noexcept:
         """Improve until no move around a queued target helps (queue[0:tail] to start)."""
         cdef Py_ssize_t head = 0, size = self.queue.shape[0], m
-        cdef long a
+        cdef Py_ssize_t a
         cdef int moved
         while head != tail:
             a = self.queue[head]
@@ -341,9 +341,9 @@ cdef class Tour:
         cdef Py_ssize_t w = self.t.shape[0] - 2, l1, l2, l3, lo, hi, size = 0
         cdef Py_ssize_t cuts[4]
         cdef Py_ssize_t seg, m, drawn = 0, x
-        cdef long last
+        cdef Py_ssize_t last
         cdef double delta = 0.0
-        cdef long *t = &self.t[0]
+        cdef Py_ssize_t *t = &self.t[0]
         if w > 4 * KICK_SPAN:
             l1 = self.randint(1, KICK_SPAN)
             l2 = self.randint(1, KICK_SPAN)
@@ -367,7 +367,7 @@ cdef class Tour:
         last = t[cuts[0] - 1]
         for seg in range(3):
             lo, hi = cuts[2 - seg], cuts[3 - seg]
-            memcpy(&self.tmp[size], t + lo, (hi - lo) * sizeof(long))
+            memcpy(&self.tmp[size], t + lo, (hi - lo) * sizeof(Py_ssize_t))
             if self.unit() < KICK_FLIP:
                 reverse_block(&self.tmp[size], hi - lo)
                 delta += self.asym[hi - 1] - self.asym[lo]
@@ -378,7 +378,7 @@ cdef class Tour:
         for m in range(0, 8, 2):
             delta -= self.c[self.touched[m], self.touched[m + 1]]
         self.cost += delta
-        memcpy(t + cuts[0], &self.tmp[0], size * sizeof(long))
+        memcpy(t + cuts[0], &self.tmp[0], size * sizeof(Py_ssize_t))
         self.reindex(cuts[0], cuts[3] - 1)
         return [self.touched[m] for m in range(8)]
 
@@ -395,9 +395,9 @@ cdef class Tour:
             self.t[lo : hi + 1] = self.saved[lo : hi + 1]
             self.reindex(lo, hi)
 
-    def kick(self, long kicks):
+    def kick(self, Py_ssize_t kicks):
         """`kicks` rounds of iterated local search, each kept only if it lowers F."""
-        cdef long done
+        cdef Py_ssize_t done
         cdef Py_ssize_t m, tail
         for done in range(kicks):
             self.mark()
@@ -410,9 +410,9 @@ cdef class Tour:
                 self.undo()
 
 
-cdef inline void reverse_block(long *block, Py_ssize_t size) noexcept nogil:
+cdef inline void reverse_block(Py_ssize_t *block, Py_ssize_t size) noexcept nogil:
     cdef Py_ssize_t lo = 0, hi = size - 1
-    cdef long x
+    cdef Py_ssize_t x
     while lo < hi:
         x = block[lo]
         block[lo] = block[hi]
