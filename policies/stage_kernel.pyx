@@ -51,6 +51,15 @@ cdef class StageModel:
             w.theta)
         self.eps_beta = float(w.epsilon) * float(w.beta)
         self.n, self.n_blocks = len(self.hz), int(task.n_blocks)
+        # Indices are not checked inside the kernel, so every shape is checked here.
+        n, n_cuts = self.n, self.n_blocks + 1
+        per_uav = [self.backlog.shape[0], self.tx.shape[0], self.battery.shape[0],
+                   self.x.shape[0], self.left.shape[0], self.free_memory.shape[0],
+                   self.rendez.shape[0], self.rate.shape[0], self.rate.shape[1]]
+        per_cut = [self.cum_memory.shape[0], self.cut_bits.shape[0]]
+        if any(size != n for size in per_uav) or any(size != n_cuts for size in per_cut):
+            raise ValueError(f"a decision state for {n} UAVs and {n_cuts - 1} blocks has "
+                             "arrays of other sizes")
 
     cdef bint stage(self, long u, long a, long b, long v, double *value,
                     bint one_holder) noexcept nogil:

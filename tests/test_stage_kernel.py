@@ -77,3 +77,15 @@ def test_the_one_stage_estimate_is_the_best_stage_home_plus_where_it_ends(n_uavs
                             np.arange(n_blocks + 1)[:, None], np.arange(n_uavs)[None, :])
         assert np.array_equal(first_value, first.value)
         assert np.array_equal(first_feasible, first.feasible)
+
+
+def test_a_state_of_mismatched_sizes_is_refused_before_the_kernel_reads_it() -> None:
+    """The kernel checks no index: a rate matrix or a block table of the wrong size (a
+    corrupt or hostile state) is a ValueError, not a read out of bounds."""
+    state = next(iter(states(4, 1, seed=3)))
+    for bad in (dataclasses.replace(state, rate_bps=state.rate_bps[:3, :3]),
+                dataclasses.replace(state, backlog_s=state.backlog_s[:2]),
+                dataclasses.replace(state, task=dataclasses.replace(
+                    state.task, cut_bits=state.task.cut_bits[:-1]))):
+        with pytest.raises(ValueError, match="arrays of other sizes"):
+            StageModel(bad)
