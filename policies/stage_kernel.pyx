@@ -101,6 +101,9 @@ cdef class StageModel:
         """The stages of one step, the holder running (start, b] and handing to v, for every
         cut b and UAV v: value (2, L+1, N) and feasible (L+1, N), as `stage_terms` gives them."""
         cdef Py_ssize_t n = self.n, n_cuts = self.n_blocks + 1, b, v
+        if not (0 <= holder < n and 0 <= start < n_cuts):
+            raise ValueError(f"no holder {holder} at cut {start} among {n} UAVs and "
+                             f"{n_cuts - 1} blocks")
         value_arr = np.empty((2, n_cuts, n))
         feasible_arr = np.empty((n_cuts, n), dtype=np.bool_)
         cdef double[:, :, ::1] value = value_arr

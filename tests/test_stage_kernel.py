@@ -89,3 +89,7 @@ def test_a_state_of_mismatched_sizes_is_refused_before_the_kernel_reads_it() -> 
                     state.task, cut_bits=state.task.cut_bits[:-1]))):
         with pytest.raises(ValueError, match="arrays of other sizes"):
             StageModel(bad)
+    model = StageModel(state)
+    for holder, start in ((4, 0), (-1, 0), (0, state.n_blocks + 1)):
+        with pytest.raises(ValueError, match="no holder"):
+            model.step_terms(holder, start)
