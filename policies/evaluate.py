@@ -174,8 +174,13 @@ def summarise(results: Mapping[str, list[Scores]], seed: int = 0, resamples: int
         if len(runs) > 1:
             return float(per_run.mean()), t_interval(per_run)
         boot_base = np.mean([b.utility[idx].mean(1) for b in base], axis=0)
-        return float(per_run[0]), quantiles((runs[0].utility[idx].mean(1) - boot_base)
-                                            / boot_span)
+        # A resample in which the reference gains nothing over assigning nothing (a few
+        # states, all of them trivial) has no share to give: it is left out of the interval.
+        gains = boot_span != 0
+        if not gains.any():
+            return float(per_run[0]), (np.nan, np.nan)
+        share = (runs[0].utility[idx[gains]].mean(1) - boot_base[gains]) / boot_span[gains]
+        return float(per_run[0]), quantiles(share)
 
     out = {}
     for name, runs in results.items():
@@ -283,7 +288,11 @@ def plot_curves(runs: Mapping[str, list[Path]], path: Path, title: str,
     ax.set_ylabel(column if window == 1 else f"{column} (moving mean of {window})")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.lines:
+        ax.legend(fontsize=8)
+    else:  # say so rather than draw an empty frame
+        ax.text(0.5, 0.5, f"no training log with {window} or more rows of {column}",
+                ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -107,11 +108,15 @@ def test_train_set_rl_writes_its_policy_and_round_log_with_no_teacher(
 
 def test_eval_scores_the_pure_rl_set_policy(
         tiny_rl_policy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["eval", "--against", "gdm-set-rl,decoder-only", "--set-rl-policy",
-               str(tiny_rl_policy), "--uavs", "5", "--states", "3", "--json",
-               "--out", str(tmp_path)])
+    with warnings.catch_warnings():  # 3 states: resamples in which the oracle gains nothing
+        warnings.simplefilter("error", RuntimeWarning)
+        rc = main(["eval", "--against", "gdm-set-rl,decoder-only", "--set-rl-policy",
+                   str(tiny_rl_policy), "--uavs", "5", "--states", "3", "--json",
+                   "--out", str(tmp_path)])
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
+    low, high = report["methods"]["gdm-set-rl"]["margin_ci95"]
+    assert low <= report["methods"]["gdm-set-rl"]["margin_vs_decoder_only"] <= high
     assert list(report["methods"]) == ["gdm-set-rl", "decoder-only", "oracle"]
     assert report["methods"]["gdm-set-rl"]["expert"] == "none"
     assert (tmp_path / "fig6_set_rl.png").stat().st_size > 10_000  # its learning curve
