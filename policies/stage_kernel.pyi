@@ -7,8 +7,6 @@ from policies.env.decision import DecisionState
 class StageModel:
     """One decision's inputs to the stage equations, as contiguous arrays."""
 
-    n: int
-    n_blocks: int
     def __init__(self, state: DecisionState) -> None: ...
     def step_terms(self, holder: int, start: int) -> tuple[np.ndarray, np.ndarray]: ...
     def lookahead(self, constants: np.ndarray, value_scale: float

@@ -29,7 +29,7 @@ cdef class StageModel:
     cdef double[::1] hz, backlog, tx, battery, x, left, free_memory, rendez
     cdef double[:, ::1] rate
     cdef double mean, deadline, eff, delta, theta, eps_beta
-    cdef readonly Py_ssize_t n, n_blocks
+    cdef Py_ssize_t n, n_blocks
 
     def __init__(self, state):
         """`state`: a `policies.env.decision.DecisionState`."""
